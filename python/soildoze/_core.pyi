@@ -1,0 +1,65 @@
+"""Type stubs of the native module ``soildoze._core`` (built from rust/soildoze-py)."""
+
+from os import PathLike
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__version__: str
+
+class SoilDozeError(Exception):
+    """Base class of every SoilDoze error."""
+
+class SceneError(SoilDozeError):
+    """A scene or soil file is wrong."""
+
+class MaterialError(SceneError):
+    """A soil material failed to parse or validate."""
+
+class InvalidArgument(SoilDozeError, ValueError):
+    """An argument is outside its domain (also a ValueError)."""
+
+class InvalidAction(InvalidArgument):
+    """An action is NaN, infinite or wrongly shaped."""
+
+def fee_batch(
+    depth: NDArray[np.float64],
+    blade_angle: NDArray[np.float64],
+    surface_angle: NDArray[np.float64],
+    friction_angle: NDArray[np.float64],
+    cohesion: NDArray[np.float64],
+    unit_weight: NDArray[np.float64],
+    tool_friction_angle: NDArray[np.float64],
+    adhesion: NDArray[np.float64],
+    surcharge: NDArray[np.float64],
+    singular_force_per_depth: float,
+    singular_depth_offset: float,
+) -> dict[str, NDArray[Any]]: ...
+def asset(path: str) -> str: ...
+def asset_paths() -> list[str]: ...
+
+class SoilMaterial:
+    """A soil material: a preset or a TOML file, validated."""
+
+    @staticmethod
+    def preset(name: str) -> SoilMaterial: ...
+    @staticmethod
+    def presets() -> list[str]: ...
+    @staticmethod
+    def from_file(path: str | PathLike[str]) -> SoilMaterial: ...
+    @staticmethod
+    def from_toml(text: str, source: str = "<string>") -> SoilMaterial: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def void_ratio_range(self) -> tuple[float, float]: ...
+    @property
+    def relative_density(self) -> float: ...
+    @property
+    def angle_of_repose(self) -> float: ...
+    def properties(
+        self, relative_density: float | None = None, *, void_ratio: float | None = None
+    ) -> dict[str, float]: ...

@@ -1,0 +1,10 @@
+//! SoilDoze simulation core: soil mechanics (the Fundamental Equation of Earthmoving and
+//! soil state), soil materials and the embedded scene files. Pure Rust, no Python: `cargo
+//! test` runs without an interpreter. The Python binding lives in `rust/soildoze-py`.
+#![warn(missing_docs)]
+
+pub mod assets;
+pub mod error;
+pub mod soil;
+
+pub use error::{SimError, SimResult};

@@ -1,0 +1,269 @@
+use super::*;
+
+const DEG: f64 = PI / 180.0;
+
+fn input(d: f64, rho: f64, alpha: f64, phi: f64, delta: f64) -> FeeInput {
+    FeeInput {
+        depth: d,
+        blade_angle: rho,
+        surface_angle: alpha,
+        friction_angle: phi,
+        cohesion: 0.0,
+        unit_weight: 17_000.0,
+        tool_friction_angle: delta,
+        adhesion: 0.0,
+        surcharge: 0.0,
+    }
+}
+
+/// The seed's eq. FEE_dN_dbeta numerator, written as the seed writes it (not through the
+/// product-to-sum form the solver uses), for an independent reference.
+fn seed_derivative_sign(beta: f64, rho: f64, alpha: f64, phi: f64, delta: f64) -> f64 {
+    (1.0 / rho.tan() + 1.0 / beta.tan()) * (delta + rho - alpha).sin()
+        - (alpha + phi + beta).sin() * (delta + rho + phi + beta).sin() / beta.sin().powi(2)
+}
+
+/// Plain bisection on the seed's derivative, 200 halvings: the reference beta*.
+fn reference_beta(rho: f64, alpha: f64, phi: f64, delta: f64) -> f64 {
+    let (mut lo, mut hi) = (1e-12, PI - (delta + rho + phi) - 1e-12);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if seed_derivative_sign(mid, rho, alpha, phi, delta) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn smooth_vertical_blade_in_flat_sand_fails_at_miedema_angle() {
+    // Miedema (2019) 2.10: delta = 0, rho = 90 deg, alpha = 0, c = 0 gives beta = pi/4 - phi/2.
+    for phi_deg in [5.0, 20.0, 30.0, 37.5, 45.0, 60.0] {
+        let phi = phi_deg * DEG;
+        let w = failure_wedge(PI / 2.0, 0.0, phi, 0.0).unwrap();
+        let expected = PI / 4.0 - phi / 2.0;
+        assert!((w.beta - expected).abs() < 1e-10, "phi={phi_deg}: {} vs {expected}", w.beta);
+    }
+}
+
+#[test]
+fn smooth_vertical_blade_gives_rankine_passive_pressure() {
+    // Rankine passive thrust on a smooth vertical wall: P = gamma d^2 Kp / 2 + 2 c d sqrt(Kp)
+    // + q d Kp, Kp = tan^2(45 + phi/2). The FEE's surcharge is a force Q = q L1 with L1 the
+    // wedge's top length d cot(beta).
+    for phi_deg in [10.0, 25.0, 35.0, 50.0] {
+        let phi = phi_deg * DEG;
+        let kp = (PI / 4.0 + phi / 2.0).tan().powi(2);
+        let (d, gamma, c, q) = (0.3, 18_000.0, 12_000.0, 4_000.0);
+        let beta = PI / 4.0 - phi / 2.0;
+        let mut i = input(d, PI / 2.0, 0.0, phi, 0.0);
+        i.unit_weight = gamma;
+        i.cohesion = c;
+        i.surcharge = q * d / beta.tan();
+        let out = fee(&i, &SingularFallback::default());
+        let rankine = 0.5 * gamma * d * d * kp + 2.0 * c * d * kp.sqrt() + q * d * kp;
+        assert!((out.force - rankine).abs() < 1e-9 * rankine, "phi={phi_deg}: {} vs {rankine}", out.force);
+        assert!((out.n_gamma - kp / 2.0).abs() < 1e-12 * kp);
+        assert!(!out.singular);
+        // Smooth vertical wall: the thrust is horizontal.
+        assert!((out.fx - out.force).abs() < 1e-9 * rankine && out.fz.abs() < 1e-9 * rankine);
+    }
+}
+
+#[test]
+fn flat_terrain_reduces_to_mckyes() {
+    // McKyes (1989) eqs. 6.29-6.32, the flat-terrain factors, written out independently, and
+    // beta* from a golden-section search on that N_gamma.
+    let mckyes = |beta: f64, rho: f64, phi: f64, delta: f64| {
+        let den = (delta + rho + phi + beta).sin();
+        (
+            (1.0 / rho.tan() + 1.0 / beta.tan()) * (phi + beta).sin() / (2.0 * den),
+            (phi + beta).sin() / den,
+            phi.cos() / (beta.sin() * den),
+            -(rho + phi + beta).cos() / (rho.sin() * den),
+        )
+    };
+    for (rho_deg, phi_deg, delta_deg) in
+        [(90.0, 30.0, 20.0), (80.0, 35.0, 15.0), (60.0, 25.0, 10.0), (45.0, 40.0, 25.0), (110.0, 20.0, 5.0)]
+    {
+        let (rho, phi, delta) = (rho_deg * DEG, phi_deg * DEG, delta_deg * DEG);
+        let w = failure_wedge(rho, 0.0, phi, delta).unwrap();
+        let (g, q, c, ca) = mckyes(w.beta, rho, phi, delta);
+        for (ours, theirs) in [(w.n_gamma, g), (w.n_q, q), (w.n_c, c), (w.n_ca, ca)] {
+            assert!((ours - theirs).abs() < 1e-12 * theirs.abs().max(1.0));
+        }
+        // Golden-section search on McKyes' N_gamma: accurate to ~1e-8 (N_gamma is flat at
+        // its minimum), an independent check of the closed form.
+        let f = |b: f64| mckyes(b, rho, phi, delta).0;
+        let (mut a, mut b) = (1e-6, PI - (delta + rho + phi) - 1e-6);
+        let r = (5f64.sqrt() - 1.0) / 2.0;
+        for _ in 0..200 {
+            let (x1, x2) = (b - r * (b - a), a + r * (b - a));
+            if f(x1) < f(x2) {
+                b = x2;
+            } else {
+                a = x1;
+            }
+        }
+        assert!((w.beta - 0.5 * (a + b)).abs() < 1e-6, "rho={rho_deg}: {} vs {}", w.beta, 0.5 * (a + b));
+        assert!(w.n_gamma <= f(w.beta + 1e-4) && w.n_gamma <= f(w.beta - 1e-4));
+    }
+}
+
+#[test]
+fn cohesion_factor_is_least_at_miedemas_cohesive_angle() {
+    // Miedema (2019) eq. 8-108: for a purely cohesive cut the force is least at
+    // beta = pi/2 - (rho + delta + phi)/2. Minimising our N_c by golden section finds it:
+    // a check of the N_c formula independent of the N_gamma solver.
+    for (rho_deg, phi_deg, delta_deg) in [(90.0, 0.0, 0.0), (60.0, 20.0, 10.0), (80.0, 30.0, 15.0)] {
+        let (rho, phi, delta) = (rho_deg * DEG, phi_deg * DEG, delta_deg * DEG);
+        let f = |b: f64| factors(b, rho, 0.0, phi, delta).n_c;
+        let (mut a, mut b) = (1e-6, PI - (delta + rho + phi) - 1e-6);
+        let r = (5f64.sqrt() - 1.0) / 2.0;
+        for _ in 0..200 {
+            let (x1, x2) = (b - r * (b - a), a + r * (b - a));
+            if f(x1) < f(x2) {
+                b = x2;
+            } else {
+                a = x1;
+            }
+        }
+        let expected = PI / 2.0 - (rho + delta + phi) / 2.0;
+        assert!((0.5 * (a + b) - expected).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn beta_matches_bisection_on_the_seeds_derivative_over_the_domain() {
+    let mut worst: f64 = 0.0;
+    for rho_deg in (20..=150).step_by(10) {
+        for alpha_deg in (-30..=30).step_by(10) {
+            for phi_deg in (5..=60).step_by(5) {
+                for delta_deg in [0.0, 5.0, 15.0, 30.0] {
+                    let (rho, alpha, phi, delta) =
+                        (rho_deg as f64 * DEG, alpha_deg as f64 * DEG, phi_deg as f64 * DEG, delta_deg * DEG);
+                    // The physical domain: alpha >= -phi, rho > alpha (the blade meets the
+                    // surface ahead of its edge, d' > 0), short of the singular boundary.
+                    if alpha < -phi || rho <= alpha || delta + rho + phi >= PI - 1e-3 {
+                        continue;
+                    }
+                    let w = failure_wedge(rho, alpha, phi, delta).unwrap();
+                    if seed_derivative_sign(1e-9, rho, alpha, phi, delta) >= 0.0 {
+                        continue; // boundary minimum, checked elsewhere
+                    }
+                    let r = reference_beta(rho, alpha, phi, delta);
+                    worst = worst.max((w.beta - r).abs());
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-10, "worst beta error {worst:e} rad");
+}
+
+#[test]
+fn vortex_fee_scene_blade_has_no_vertical_force_at_equal_angles() {
+    // Seed: blade fixed 10 deg from vertical (rho = 80 deg) with delta = 10 deg gives fz = 0.
+    let out = fee(&input(0.1, 80.0 * DEG, 0.0, 30.0 * DEG, 10.0 * DEG), &SingularFallback::default());
+    assert!(out.fz.abs() < 1e-9 * out.force && out.fx > 0.0);
+    // delta = 15 deg (the seed's D_FEE setting) tilts the force down into the soil.
+    let out = fee(&input(0.1, 80.0 * DEG, 0.0, 30.0 * DEG, 15.0 * DEG), &SingularFallback::default());
+    assert!(out.fz < 0.0 && (out.fz / out.force + (5.0 * DEG).sin()).abs() < 1e-12);
+}
+
+#[test]
+fn singular_case_uses_the_fallback_and_joins_it_continuously() {
+    let fb = SingularFallback { force_per_depth: 2.0e5, depth_offset: 0.05 };
+    let (phi, delta, d) = (40.0 * DEG, 30.0 * DEG, 0.2);
+    let boundary = PI - phi - delta; // rho at which delta + rho + phi = pi
+    let out = fee(&input(d, boundary + 0.01, 0.0, phi, delta), &fb);
+    assert!(out.singular && (out.force - 2.0e5 * 0.25).abs() < 1e-9);
+    // Walking rho up to the boundary, F grows to the cap and stays there; no jump.
+    let mut prev = fee(&input(d, boundary - 0.2, 0.0, phi, delta), &fb).force;
+    let n = 20_000;
+    for k in 1..=n {
+        let rho = boundary - 0.2 + 0.3 * k as f64 / n as f64;
+        let f = fee(&input(d, rho, 0.0, phi, delta), &fb).force;
+        assert!(f.is_finite() && f >= prev - 1e-9 * prev, "F fell at rho={rho}");
+        assert!(f - prev < 0.01 * fb.force_per_depth * 0.25, "jump at rho={rho}: {prev} -> {f}");
+        prev = f;
+    }
+    for eps in [1e-6, 1e-9, 1e-13] {
+        let below = fee(&input(d, boundary - eps, 0.0, phi, delta), &fb).force;
+        let above = fee(&input(d, boundary + eps, 0.0, phi, delta), &fb).force;
+        assert_eq!(below, above, "eps={eps}");
+    }
+}
+
+#[test]
+fn no_contact_gives_no_force() {
+    for d in [0.0, -0.1, f64::NEG_INFINITY] {
+        let out = fee(&input(d, 80.0 * DEG, 0.0, 30.0 * DEG, 15.0 * DEG), &SingularFallback::default());
+        assert_eq!((out.force, out.fx, out.fz, out.singular), (0.0, 0.0, 0.0, false));
+    }
+}
+
+#[test]
+fn steep_falling_surface_is_evaluated_at_minus_phi() {
+    let fb = SingularFallback::default();
+    let phi = 30.0 * DEG;
+    let at = |alpha: f64| fee(&input(0.2, 80.0 * DEG, alpha, phi, 10.0 * DEG), &fb);
+    let edge = at(-phi);
+    assert!(edge.force.is_finite() && edge.force >= 0.0);
+    assert_eq!(at(-phi - 0.2).force, edge.force);
+    assert!((at(-phi + 1e-9).force - edge.force).abs() < 1e-3 * edge.force.max(1.0));
+}
+
+#[test]
+fn tool_friction_changes_sign_with_the_sliding_direction() {
+    let (d, ca) = smooth_tool_friction(0.2, 1000.0, -1.0, 50.0);
+    assert!((d - 0.2).abs() < 1e-12 && (ca - 1000.0).abs() < 1e-9);
+    let (d, ca) = smooth_tool_friction(0.2, 1000.0, 1.0, 50.0);
+    assert!((d + 0.2).abs() < 1e-12 && (ca + 1000.0).abs() < 1e-9);
+    assert_eq!(smooth_tool_friction(0.2, 1000.0, 0.0, 50.0), (0.0, 0.0));
+    // Smooth: a small velocity gives a proportionally small friction.
+    let (d, _) = smooth_tool_friction(0.2, 0.0, -1e-4, 50.0);
+    assert!((d - 0.2 * (50.0f64 * 1e-4).tanh()).abs() < 1e-15);
+}
+
+#[test]
+fn heuristics_scale_cap_and_resist_vertical_motion() {
+    let out = fee(&input(0.2, 80.0 * DEG, 0.0, 30.0 * DEG, 15.0 * DEG), &SingularFallback::default());
+    let rho = 80.0 * DEG;
+    let area = 0.2 / rho.sin() * 0.5;
+    let plain = FeeHeuristics::default();
+    let (fx, fz) = plain.slice_force(&out, 0.2, rho, 0.5, 0.6, 0.0);
+    assert!((fx - 0.5 * out.fx).abs() < 1e-9 && (fz - 0.5 * out.fz).abs() < 1e-9);
+
+    let scaled = FeeHeuristics {
+        force_scale: PiecewiseLinear::new(&[[0.5, 2.0], [0.9, 1.0]]).unwrap(),
+        ..plain.clone()
+    };
+    let (fx, _) = scaled.slice_force(&out, 0.2, rho, 0.5, 0.7, 0.0);
+    assert!((fx - 1.5 * 0.5 * out.fx).abs() < 1e-9);
+
+    // Cap: |F| <= C6 A_s, direction kept.
+    let cap = 0.25 * out.force * 0.5 / area;
+    let capped = FeeHeuristics { max_pressure: cap, ..plain.clone() };
+    let (fx, fz) = capped.slice_force(&out, 0.2, rho, 0.5, 0.6, 0.0);
+    assert!((fx.hypot(fz) - cap * area).abs() < 1e-9 * cap * area);
+    assert!((fx / fz - out.fx / out.fz).abs() < 1e-9);
+
+    // Moving down pushes the soil down (blade up); moving up pulls it up.
+    let react = FeeHeuristics { move_down_pressure: 1e5, move_up_pressure: 2e4, ..plain };
+    let (_, fz_down) = react.slice_force(&out, 0.2, rho, 0.5, 0.6, -1.0);
+    let (_, fz_up) = react.slice_force(&out, 0.2, rho, 0.5, 0.6, 1.0);
+    assert!((fz_down - 0.5 * out.fz + 1e5 * area).abs() < 1e-6);
+    assert!((fz_up - 0.5 * out.fz - 2e4 * area).abs() < 1e-6);
+}
+
+#[test]
+fn force_filter_is_first_order() {
+    let mut f = ForceFilter::new(0.5);
+    assert_eq!(f.update(10.0, -2.0), [10.0, -2.0]);
+    assert_eq!(f.update(0.0, 0.0), [5.0, -1.0]);
+    assert_eq!(f.update(0.0, 0.0), [2.5, -0.5]);
+    f.reset();
+    assert_eq!(f.update(1.0, 1.0), [1.0, 1.0]);
+}
