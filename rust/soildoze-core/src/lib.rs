@@ -6,5 +6,6 @@
 pub mod assets;
 pub mod error;
 pub mod soil;
+pub mod terrain;
 
 pub use error::{SimError, SimResult};
