@@ -5,6 +5,7 @@
 
 pub mod assets;
 pub mod error;
+pub mod rng;
 pub mod soil;
 pub mod terrain;
 
