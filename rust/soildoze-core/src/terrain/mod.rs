@@ -1,7 +1,11 @@
 //! The deformable terrain: the height grid of layered soil columns, what changes it, and
 //! the procedural generation of its initial surface.
 
+pub mod compaction;
+pub mod erosion;
 pub mod grid;
 pub mod procgen;
 
+pub use compaction::{compact_cell, elastic_settlement, CompactionModel};
+pub use erosion::{Erosion, ErosionParams};
 pub use grid::{CellRect, Grid, Layer};
