@@ -11,6 +11,7 @@ The soil mechanics are importable directly:
 """
 
 from soildoze._core import (
+    BladeRig,
     InvalidAction,
     InvalidArgument,
     MaterialError,
@@ -20,11 +21,13 @@ from soildoze._core import (
     __version__,
     asset,
     asset_paths,
+    scenes,
 )
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
 
 __all__ = [
     "FEE_OUTPUT_KEYS",
+    "BladeRig",
     "InvalidAction",
     "InvalidArgument",
     "MaterialError",
@@ -35,4 +38,5 @@ __all__ = [
     "asset",
     "asset_paths",
     "fee",
+    "scenes",
 ]

@@ -16,6 +16,16 @@ pub enum SimError {
         /// What was expected and what arrived.
         message: String,
     },
+    /// A scene file failed to parse, validate or take an override.
+    #[error("{source_name}: {field}: {message}")]
+    Scene {
+        /// The file (or embedded scene) the scene came from.
+        source_name: String,
+        /// The dotted path of the offending field (`blade.slices`).
+        field: String,
+        /// What was expected and what arrived.
+        message: String,
+    },
     /// A function argument is outside its domain.
     #[error("{name}: expected {expected}, got {got}")]
     InvalidArgument {
@@ -44,6 +54,24 @@ pub enum SimError {
         /// The operating system's message.
         message: String,
     },
+}
+
+/// "line L, column C (`key`)" of a TOML parse error, for messages that name the field.
+pub(crate) fn toml_location(text: &str, e: &toml::de::Error) -> String {
+    let Some(span) = e.span() else { return "file".into() };
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, str::len) + 1;
+    let key = text
+        .lines()
+        .nth(line - 1)
+        .and_then(|l| l.split('=').next())
+        .map(str::trim)
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    match key {
+        Some(k) => format!("line {line}, column {col} (`{k}`)"),
+        None => format!("line {line}, column {col}"),
+    }
 }
 
 /// The core's result type.

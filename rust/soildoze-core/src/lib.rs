@@ -5,8 +5,12 @@
 
 pub mod assets;
 pub mod error;
+pub mod rig;
 pub mod rng;
+pub mod scene;
 pub mod soil;
 pub mod terrain;
+pub mod tool;
+pub mod world;
 
 pub use error::{SimError, SimResult};

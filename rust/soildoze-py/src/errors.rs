@@ -87,7 +87,7 @@ pub fn to_py(py: Python<'_>, err: SimError) -> PyErr {
     let ty = match &err {
         SimError::Material { .. } => &types.material,
         SimError::InvalidArgument { .. } => &types.invalid_argument,
-        SimError::NotFound { .. } => &types.scene,
+        SimError::Scene { .. } | SimError::NotFound { .. } => &types.scene,
         SimError::Io { .. } => &types.scene,
     };
     raise(py, ty, err.to_string())

@@ -8,6 +8,7 @@ use soildoze_core::soil::{fee, FeeInput, SingularFallback, SoilMaterial as CoreM
 use soildoze_core::SimError;
 
 mod errors;
+mod rig;
 
 /// The physical domain of each `fee` argument: (name, lower, upper, inclusive bounds, text).
 const FEE_DOMAIN: [(&str, f64, f64, bool, &str); 9] = [
@@ -367,6 +368,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(asset, m)?)?;
     m.add_function(wrap_pyfunction!(asset_paths, m)?)?;
     m.add_class::<PySoilMaterial>()?;
+    m.add_class::<rig::PyBladeRig>()?;
+    m.add_function(wrap_pyfunction!(rig::scenes, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

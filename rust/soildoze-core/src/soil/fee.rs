@@ -317,19 +317,48 @@ fn trig(rho: f64, alpha: f64, phi: f64, delta: f64) -> Trig {
 /// Evaluates the FEE: `F = gamma d^2 N_gamma + c d N_c + Q N_Q + c_a d N_ca` at `beta*`,
 /// capped by the singular fallback (module docs), and its Cartesian split.
 pub fn fee(input: &FeeInput, fallback: &SingularFallback) -> FeeOutput {
+    let t = trig(
+        input.blade_angle,
+        input.surface_angle.max(-input.friction_angle),
+        input.friction_angle,
+        input.tool_friction_angle,
+    );
+    let wedge = solve_beta(&t).map(|(beta, sb, cb)| factors_at(&t, beta, sb, cb));
+    // sin/cos(rho + delta - alpha) = sin/cos(b - a), from the shared trig unless alpha was
+    // raised to -phi for the wedge or delta to -phi (the split uses the true angles).
+    let split = if input.surface_angle >= -input.friction_angle
+        && input.tool_friction_angle >= -input.friction_angle
+    {
+        (t.sb * t.ca - t.cb * t.sa, t.cb * t.ca + t.sb * t.sa)
+    } else {
+        (input.blade_angle + input.tool_friction_angle - input.surface_angle).sin_cos()
+    };
+    fee_with_wedge(input, wedge, split, fallback)
+}
+
+/// [`fee`] for a wedge already solved by [`failure_wedge`] for the same angles (a caller
+/// that needs `beta*` before it knows the surcharge solves it once).
+pub fn fee_at(input: &FeeInput, wedge: Option<FailureWedge>, fallback: &SingularFallback) -> FeeOutput {
+    let split = (input.blade_angle + input.tool_friction_angle - input.surface_angle).sin_cos();
+    fee_with_wedge(input, wedge, split, fallback)
+}
+
+#[inline]
+fn fee_with_wedge(
+    input: &FeeInput,
+    wedge: Option<FailureWedge>,
+    (s, co): (f64, f64),
+    fallback: &SingularFallback,
+) -> FeeOutput {
     let FeeInput {
         depth: d,
-        blade_angle: rho,
-        surface_angle: alpha,
-        friction_angle: phi,
+        friction_angle: _,
         cohesion: c,
         unit_weight: gamma,
-        tool_friction_angle: delta,
         adhesion: c_a,
         surcharge: q,
+        ..
     } = *input;
-    let t = trig(rho, alpha.max(-phi), phi, delta);
-    let wedge = solve_beta(&t).map(|(beta, sb, cb)| factors_at(&t, beta, sb, cb));
     let mut out = match wedge {
         Some(w) => FeeOutput {
             beta: w.beta,
@@ -354,13 +383,6 @@ pub fn fee(input: &FeeInput, fallback: &SingularFallback) -> FeeOutput {
             out.singular = true;
             cap
         }
-    };
-    // sin/cos(rho + delta - alpha) = sin/cos(b - a), from the shared trig unless alpha was
-    // raised to -phi for the wedge (the split uses the true surface).
-    let (s, co) = if alpha >= -phi {
-        (t.sb * t.ca - t.cb * t.sa, t.cb * t.ca + t.sb * t.sa)
-    } else {
-        (rho + delta - alpha).sin_cos()
     };
     out.force = force;
     out.fx = force * s;
@@ -443,9 +465,11 @@ impl FeeHeuristics {
         if !(depth > 0.0) {
             return (0.0, 0.0);
         }
-        let area = depth / blade_angle.sin() * width;
+        // A blade lying almost flat (sin rho -> 0) has a long but finite contact.
+        let area = depth / blade_angle.sin().abs().max(1e-3) * width;
         let scaled = self.force_scale.eval(void_ratio) * out.force * width;
-        let capped = scaled.clamp(-self.max_pressure * area, self.max_pressure * area);
+        let cap = self.max_pressure * area;
+        let capped = if scaled.abs() > cap { cap.copysign(scaled) } else { scaled };
         let k = if out.force != 0.0 { capped / out.force } else { 0.0 };
         let t = (self.tangent_fade * vertical_velocity).tanh();
         let reaction =

@@ -134,7 +134,7 @@ impl SoilMaterial {
     pub fn from_toml(text: &str, source_name: &str) -> SimResult<Self> {
         let material: SoilMaterial = toml::from_str(text).map_err(|e| SimError::Material {
             source_name: source_name.to_owned(),
-            field: e.span().map(|s| describe_span(text, s)).unwrap_or_else(|| "file".into()),
+            field: crate::error::toml_location(text, &e),
             message: e.message().to_owned(),
         })?;
         material.validate(source_name)?;
@@ -363,24 +363,6 @@ impl SoilMaterial {
                 depth_offset: f.singular_depth_offset_m,
             },
         }
-    }
-}
-
-/// "line L, column C" of a byte span, for parse errors that have no field path.
-fn describe_span(text: &str, span: std::ops::Range<usize>) -> String {
-    let before = &text[..span.start.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, str::len) + 1;
-    // Name the key on that line when there is one.
-    let key = text
-        .lines()
-        .nth(line - 1)
-        .and_then(|l| l.split('=').next())
-        .map(str::trim)
-        .filter(|k| !k.is_empty() && !k.starts_with('['));
-    match key {
-        Some(k) => format!("line {line}, column {col} (`{k}`)"),
-        None => format!("line {line}, column {col}"),
     }
 }
 

@@ -5,6 +5,7 @@ pub mod compaction;
 pub mod erosion;
 pub mod grid;
 pub mod procgen;
+pub mod profile;
 
 pub use compaction::{compact_cell, elastic_settlement, CompactionModel};
 pub use erosion::{Erosion, ErosionParams};

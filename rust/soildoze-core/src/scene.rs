@@ -1,0 +1,565 @@
+//! Scenes: declarative TOML (`envs/*.toml`) naming the grid, the terrain, the soil strata,
+//! the blade and the subsystems in use. A subsystem is on when its table is present
+//! (`[erosion]`, `[compaction]`) and costs nothing when absent.
+//!
+//! Any value can be overridden by its key (`cell_size_m = 0.1`) or dotted path
+//! (`blade.slices = 4`); a table key takes a bool to switch a subsystem on (with its
+//! defaults) or off (`erosion = false`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::assets;
+use crate::error::{SimError, SimResult};
+use crate::soil::SoilMaterial;
+
+/// The grid: extent, resolution and bedrock.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    /// Extent along x (forward), m.
+    pub length_m: f64,
+    /// Extent along y (left), m.
+    pub width_m: f64,
+    /// Cell size, m.
+    pub cell_size_m: f64,
+    /// World (x, y) of the grid's corner, m.
+    pub origin_m: [f64; 2],
+    /// Bedrock lies this far below the lowest point of the generated surface, m.
+    pub bedrock_depth_m: f64,
+}
+
+/// One stratum of the soil, from the top down.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayerConfig {
+    /// A preset name (`sand`) or a path to a soil TOML file.
+    pub material: String,
+    /// Thickness, m; omitted on the last stratum, which reaches bedrock.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness_m: Option<f64>,
+    /// Relative density in [0, 1]; omitted: the material's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative_density: Option<f64>,
+}
+
+/// The soil: strata from the top down.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SoilConfig {
+    /// Strata, top first; at least one.
+    pub layers: Vec<LayerConfig>,
+}
+
+/// The flat blade.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BladeConfig {
+    /// Width across travel, m.
+    pub width_m: f64,
+    /// Face length from the cutting edge to the top, m.
+    pub height_m: f64,
+    /// Plate thickness at the cutting edge, m.
+    pub thickness_m: f64,
+    /// Face angle from the horizontal, degrees, leaning back (90 is vertical; the seed's
+    /// D_FEE blade is 10 deg from vertical, 80).
+    pub angle_deg: f64,
+    /// Slices across the width, each with its own profile and FEE.
+    pub slices: usize,
+    /// Where the blade rig starts: x of the cutting edge, m.
+    pub start_x_m: f64,
+}
+
+/// How the FEE geometry is sampled and the FEE heuristics that a scene may set over the
+/// material's (seed, "FEE Geometric Parameters" and "FEE Hyperparameters").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeeConfig {
+    /// `d_cutoff`: the profile reaches this far ahead of the edge, m.
+    pub cutoff_distance_m: f64,
+    /// `lambda`: profile weights `exp(-lambda s)`, 1/m; 0 weighs every point alike.
+    pub weight_lambda: f64,
+    /// Spacing of profile samples, m; 0 means the cell size.
+    #[serde(default)]
+    pub sample_spacing_m: f64,
+    /// The first profile sample lies this far ahead of the edge, m; 0 means 1.5 cells,
+    /// far enough that bilinear sampling never reads the cells the blade has carved.
+    #[serde(default)]
+    pub profile_start_m: f64,
+    /// Vortex "FEE Sampling Resolution": the FEE is recomputed every this many steps.
+    #[serde(default = "one")]
+    pub sampling_steps: usize,
+    /// Vortex "FEE Min Sampling Distance": recomputed only after the blade moved this
+    /// far, m (0: every time).
+    #[serde(default)]
+    pub min_sampling_distance_m: f64,
+    /// Vortex "FEE Enable Force Keep Alive": keep the last force while the edge is within
+    /// `keep_alive_separation_m` above the surface.
+    #[serde(default)]
+    pub keep_alive: bool,
+    /// Vortex "FEE Maximum Deformer Soil Separation for Force Keep Alive", m.
+    #[serde(default)]
+    pub keep_alive_separation_m: f64,
+    /// Overrides the material's soil-tool friction angle, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_friction_angle_deg: Option<f64>,
+    /// Overrides the material's surcharge factor `s_Q`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surcharge_factor: Option<f64>,
+    /// Overrides the material's move-down reaction `C4`, Pa.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub move_down_pressure_pa: Option<f64>,
+    /// Overrides the material's move-up reaction `C5`, Pa.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub move_up_pressure_pa: Option<f64>,
+    /// Overrides the material's force filter factor `a`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_filter: Option<f64>,
+    /// Overrides the material's tangent fade `C1`, s/m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tangent_fade_s_per_m: Option<f64>,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The surcharge pile that carved soil joins when the scene has no particles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PileConfig {
+    /// Fraction of the difference in pile section between neighbouring slices that
+    /// evens out per step, in [0, 0.5].
+    #[serde(default = "lateral_default")]
+    pub lateral_exchange: f64,
+}
+
+fn lateral_default() -> f64 {
+    0.25
+}
+
+impl Default for PileConfig {
+    fn default() -> Self {
+        Self { lateral_exchange: lateral_default() }
+    }
+}
+
+/// Erosion: slopes above the angle of repose relax.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErosionConfig {
+    /// Relaxation passes per step at most.
+    #[serde(default = "erosion_iterations")]
+    pub max_iterations: usize,
+    /// Fraction of a pair's excess height difference moved per pass, in (0, 0.5].
+    #[serde(default = "erosion_rate")]
+    pub rate: f64,
+}
+
+fn erosion_iterations() -> usize {
+    4
+}
+
+fn erosion_rate() -> f64 {
+    0.25
+}
+
+impl Default for ErosionConfig {
+    fn default() -> Self {
+        Self { max_iterations: erosion_iterations(), rate: erosion_rate() }
+    }
+}
+
+/// Compaction under the blade's vertical load.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CompactionConfig {}
+
+/// A scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// The scene's name.
+    pub name: String,
+    /// What the scene is for.
+    #[serde(default)]
+    pub description: String,
+    /// Physics time step, s.
+    pub dt_s: f64,
+    /// Grid extent and resolution.
+    pub grid: GridConfig,
+    /// Procedural terrain of the surface.
+    pub terrain: crate::terrain::procgen::TerrainSpec,
+    /// Soil strata.
+    pub soil: SoilConfig,
+    /// The blade.
+    pub blade: BladeConfig,
+    /// FEE sampling and heuristics.
+    pub fee: FeeConfig,
+    /// The surcharge pile (used when there are no particles).
+    #[serde(default)]
+    pub pile: PileConfig,
+    /// Erosion, on when present.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub erosion: Option<ErosionConfig>,
+    /// Compaction, on when present.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compaction: Option<CompactionConfig>,
+}
+
+/// An override's value, as Python or a command line gives it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum OverrideValue {
+    /// A number.
+    Float(f64),
+    /// An integer.
+    Int(i64),
+    /// A switch.
+    Bool(bool),
+    /// A string.
+    Str(String),
+}
+
+impl OverrideValue {
+    fn to_toml(&self) -> toml::Value {
+        match self {
+            OverrideValue::Float(v) => toml::Value::Float(*v),
+            OverrideValue::Int(v) => toml::Value::Integer(*v),
+            OverrideValue::Bool(v) => toml::Value::Boolean(*v),
+            OverrideValue::Str(v) => toml::Value::String(v.clone()),
+        }
+    }
+}
+
+impl Scene {
+    /// Loads a scene by name (an embedded `envs/<name>.toml`) or by path, applies
+    /// `overrides` and validates it.
+    pub fn load(name_or_path: &str, overrides: &[(String, OverrideValue)]) -> SimResult<Self> {
+        let (text, source) = Self::read(name_or_path)?;
+        Self::from_toml(&text, &source, overrides)
+    }
+
+    fn read(name_or_path: &str) -> SimResult<(String, String)> {
+        if let Some(text) = assets::get(&format!("{name_or_path}.toml")) {
+            return Ok((text.to_owned(), format!("envs/{name_or_path}.toml")));
+        }
+        let looks_like_path = name_or_path.ends_with(".toml") || name_or_path.contains('/');
+        if looks_like_path {
+            let text = std::fs::read_to_string(name_or_path)
+                .map_err(|e| SimError::Io { path: name_or_path.to_owned(), message: e.to_string() })?;
+            return Ok((text, name_or_path.to_owned()));
+        }
+        Err(SimError::NotFound {
+            kind: "scene".into(),
+            name: name_or_path.to_owned(),
+            available: Self::names().join(", ") + " (or a path to a .toml file)",
+        })
+    }
+
+    /// The names of the embedded scenes.
+    pub fn names() -> Vec<&'static str> {
+        assets::names_in("").into_iter().collect()
+    }
+
+    /// Parses, overrides and validates a scene from TOML text; `source` names it in errors.
+    pub fn from_toml(text: &str, source: &str, overrides: &[(String, OverrideValue)]) -> SimResult<Self> {
+        let scene_err = |field: String, message: String| SimError::Scene {
+            source_name: source.to_owned(),
+            field,
+            message,
+        };
+        let parsed: Scene = toml::from_str(text)
+            .map_err(|e| scene_err(crate::error::toml_location(text, &e), e.message().to_owned()))?;
+        if overrides.is_empty() {
+            parsed.validate(source)?;
+            return Ok(parsed);
+        }
+        // Round-trip through a table holding every key with its default, so an override
+        // can name a key the file leaves out.
+        let mut table =
+            toml::Table::try_from(&parsed).map_err(|e| scene_err("scene".into(), e.to_string()))?;
+        for (key, value) in overrides {
+            apply_override(&mut table, key, value).map_err(|m| scene_err(key.clone(), m))?;
+        }
+        let scene: Scene = table
+            .try_into()
+            .map_err(|e: toml::de::Error| scene_err("overrides".into(), e.message().to_owned()))?;
+        scene.validate(source)?;
+        Ok(scene)
+    }
+
+    /// Checks every value against its range.
+    pub fn validate(&self, source: &str) -> SimResult<()> {
+        let err = |field: &str, message: String| SimError::Scene {
+            source_name: source.to_owned(),
+            field: field.to_owned(),
+            message,
+        };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(err(field, format!("expected a finite value > 0, got {v}")))
+            }
+        };
+        let nonneg = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(err(field, format!("expected a finite value >= 0, got {v}")))
+            }
+        };
+        if !(self.dt_s > 0.0 && self.dt_s <= 0.1) {
+            return Err(err("dt_s", format!("expected a time step in (0, 0.1] s, got {}", self.dt_s)));
+        }
+        let g = &self.grid;
+        positive("grid.cell_size_m", g.cell_size_m)?;
+        positive("grid.length_m", g.length_m)?;
+        positive("grid.width_m", g.width_m)?;
+        positive("grid.bedrock_depth_m", g.bedrock_depth_m)?;
+        if !(g.origin_m[0].is_finite() && g.origin_m[1].is_finite()) {
+            return Err(err("grid.origin_m", format!("expected finite coordinates, got {:?}", g.origin_m)));
+        }
+        let cells = (g.length_m / g.cell_size_m).round() * (g.width_m / g.cell_size_m).round();
+        if !(4.0..=4.0e7).contains(&cells) {
+            return Err(err(
+                "grid.cell_size_m",
+                format!(
+                    "expected between 2x2 and 4e7 cells, got {cells} ({} m cells over {} x {} m)",
+                    g.cell_size_m, g.length_m, g.width_m
+                ),
+            ));
+        }
+        self.terrain.validate().map_err(|m| err("terrain", m))?;
+        if self.soil.layers.is_empty() {
+            return Err(err("soil.layers", "expected at least one stratum, got none".into()));
+        }
+        for (k, l) in self.soil.layers.iter().enumerate() {
+            let last = k + 1 == self.soil.layers.len();
+            match (l.thickness_m, last) {
+                (Some(t), _) => positive(&format!("soil.layers[{k}].thickness_m"), t)?,
+                (None, false) => {
+                    return Err(err(
+                        &format!("soil.layers[{k}].thickness_m"),
+                        "expected a thickness on every stratum but the last".into(),
+                    ))
+                }
+                (None, true) => {}
+            }
+            if let Some(rd) = l.relative_density {
+                if !(0.0..=1.0).contains(&rd) {
+                    return Err(err(
+                        &format!("soil.layers[{k}].relative_density"),
+                        format!("expected a fraction in [0, 1], got {rd}"),
+                    ));
+                }
+            }
+        }
+        let b = &self.blade;
+        positive("blade.width_m", b.width_m)?;
+        positive("blade.height_m", b.height_m)?;
+        positive("blade.thickness_m", b.thickness_m)?;
+        if !(b.angle_deg > 20.0 && b.angle_deg < 160.0) {
+            return Err(err(
+                "blade.angle_deg",
+                format!("expected an angle in (20, 160) degrees, got {}", b.angle_deg),
+            ));
+        }
+        if !(1..=256).contains(&b.slices) {
+            return Err(err("blade.slices", format!("expected 1 to 256 slices, got {}", b.slices)));
+        }
+        if !b.start_x_m.is_finite() {
+            return Err(err("blade.start_x_m", format!("expected a finite x, got {}", b.start_x_m)));
+        }
+        let f = &self.fee;
+        positive("fee.cutoff_distance_m", f.cutoff_distance_m)?;
+        nonneg("fee.weight_lambda", f.weight_lambda)?;
+        nonneg("fee.sample_spacing_m", f.sample_spacing_m)?;
+        nonneg("fee.profile_start_m", f.profile_start_m)?;
+        nonneg("fee.min_sampling_distance_m", f.min_sampling_distance_m)?;
+        nonneg("fee.keep_alive_separation_m", f.keep_alive_separation_m)?;
+        if f.sampling_steps == 0 {
+            return Err(err("fee.sampling_steps", "expected at least 1, got 0".into()));
+        }
+        if let Some(d) = f.tool_friction_angle_deg {
+            if !(0.0..90.0).contains(&d) {
+                return Err(err(
+                    "fee.tool_friction_angle_deg",
+                    format!("expected an angle in [0, 90) degrees, got {d}"),
+                ));
+            }
+        }
+        if let Some(s) = f.surcharge_factor {
+            if !(0.0..=1.0).contains(&s) {
+                return Err(err("fee.surcharge_factor", format!("expected a factor in [0, 1], got {s}")));
+            }
+        }
+        for (name, v) in [
+            ("fee.move_down_pressure_pa", f.move_down_pressure_pa),
+            ("fee.move_up_pressure_pa", f.move_up_pressure_pa),
+        ] {
+            if let Some(v) = v {
+                nonneg(name, v)?;
+            }
+        }
+        if let Some(a) = f.force_filter {
+            if !(0.0..1.0).contains(&a) {
+                return Err(err("fee.force_filter", format!("expected a factor in [0, 1), got {a}")));
+            }
+        }
+        if let Some(c1) = f.tangent_fade_s_per_m {
+            positive("fee.tangent_fade_s_per_m", c1)?;
+        }
+        if !(0.0..=0.5).contains(&self.pile.lateral_exchange) {
+            return Err(err(
+                "pile.lateral_exchange",
+                format!("expected a fraction in [0, 0.5], got {}", self.pile.lateral_exchange),
+            ));
+        }
+        if let Some(e) = &self.erosion {
+            if !(e.rate > 0.0 && e.rate <= 0.5) {
+                return Err(err("erosion.rate", format!("expected a fraction in (0, 0.5], got {}", e.rate)));
+            }
+            if !(1..=1000).contains(&e.max_iterations) {
+                return Err(err(
+                    "erosion.max_iterations",
+                    format!("expected 1 to 1000, got {}", e.max_iterations),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The soil materials of the strata, in order, loaded from presets or files (a
+    /// relative path is taken from `base_dir`, the scene file's folder, when given).
+    pub fn materials(&self, base_dir: Option<&std::path::Path>) -> SimResult<Vec<SoilMaterial>> {
+        self.soil
+            .layers
+            .iter()
+            .map(|l| {
+                if SoilMaterial::preset_names().contains(&l.material.to_ascii_lowercase().as_str()) {
+                    SoilMaterial::preset(&l.material)
+                } else {
+                    let path = match base_dir {
+                        Some(dir) if std::path::Path::new(&l.material).is_relative() => dir.join(&l.material),
+                        _ => std::path::PathBuf::from(&l.material),
+                    };
+                    SoilMaterial::from_file(&path.to_string_lossy())
+                }
+            })
+            .collect()
+    }
+
+    /// Number of cells `(nx, ny)`.
+    pub fn grid_size(&self) -> (usize, usize) {
+        let g = &self.grid;
+        (
+            ((g.length_m / g.cell_size_m).round() as usize).max(2),
+            ((g.width_m / g.cell_size_m).round() as usize).max(2),
+        )
+    }
+}
+
+/// Sets `key` (a unique leaf name or a dotted path) in `table`.
+fn apply_override(table: &mut toml::Table, key: &str, value: &OverrideValue) -> Result<(), String> {
+    let path: Vec<String> = if key.contains('.') {
+        key.split('.').map(str::to_owned).collect()
+    } else {
+        let mut found = Vec::new();
+        find_leaf(table, key, &mut Vec::new(), &mut found);
+        match found.len() {
+            1 => found.pop().unwrap(),
+            0 => {
+                let mut all = Vec::new();
+                list_leaves(table, "", &mut all);
+                return Err(format!("no scene value is named {key:?}; valid keys: {}", all.join(", ")));
+            }
+            _ => {
+                let paths: Vec<String> = found.iter().map(|p| p.join(".")).collect();
+                return Err(format!("{key:?} is ambiguous; name one of {}", paths.join(", ")));
+            }
+        }
+    };
+    let (last, parents) = path.split_last().ok_or("empty key")?;
+    let mut node = table;
+    for p in parents {
+        node = match node.get_mut(p.as_str()) {
+            Some(toml::Value::Table(t)) => t,
+            _ => return Err(format!("no scene table {p:?} on the way to {key:?}")),
+        };
+    }
+    let new = value.to_toml();
+    match (node.get(last.as_str()), &new) {
+        // A subsystem table switched on or off by a bool.
+        (Some(toml::Value::Table(_)) | None, toml::Value::Boolean(on)) if is_switchable(last) => {
+            if *on {
+                if !node.contains_key(last.as_str()) {
+                    node.insert(last.clone(), toml::Value::Table(toml::Table::new()));
+                }
+            } else {
+                node.remove(last.as_str());
+            }
+        }
+        (Some(old), _) => {
+            // Integers where floats are expected are fine; other type changes are refused.
+            let new = match (old, new) {
+                (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                (o, n) if std::mem::discriminant(o) == std::mem::discriminant(&n) => n,
+                (o, n) => return Err(format!("expected a {}, got a {}", o.type_str(), n.type_str())),
+            };
+            node.insert(last.clone(), new);
+        }
+        (None, _) => {
+            // An optional key the scene leaves out (e.g. fee.tool_friction_angle_deg).
+            node.insert(last.clone(), new);
+        }
+    }
+    Ok(())
+}
+
+fn is_switchable(key: &str) -> bool {
+    matches!(key, "erosion" | "compaction")
+}
+
+/// The optional keys a scene may leave out, by table: found by overrides even when absent.
+const OPTIONAL_KEYS: &[(&str, &str)] = &[
+    ("fee", "tool_friction_angle_deg"),
+    ("fee", "surcharge_factor"),
+    ("fee", "move_down_pressure_pa"),
+    ("fee", "move_up_pressure_pa"),
+    ("fee", "force_filter"),
+    ("fee", "tangent_fade_s_per_m"),
+    ("", "erosion"),
+    ("", "compaction"),
+];
+
+fn find_leaf(table: &toml::Table, key: &str, prefix: &mut Vec<String>, found: &mut Vec<Vec<String>>) {
+    let here = prefix.join(".");
+    for (k, v) in table {
+        if k == key && (is_switchable(k) || !matches!(v, toml::Value::Table(_))) {
+            let mut p = prefix.clone();
+            p.push(k.clone());
+            found.push(p);
+        } else if let toml::Value::Table(t) = v {
+            prefix.push(k.clone());
+            find_leaf(t, key, prefix, found);
+            prefix.pop();
+        }
+    }
+    for (t, k) in OPTIONAL_KEYS {
+        if *t == here && *k == key && !table.contains_key(*k) {
+            let mut p = prefix.clone();
+            p.push((*k).to_owned());
+            found.push(p);
+        }
+    }
+}
+
+fn list_leaves(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (k, v) in table {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match v {
+            toml::Value::Table(t) => list_leaves(t, &path, out),
+            _ => out.push(path),
+        }
+    }
+}

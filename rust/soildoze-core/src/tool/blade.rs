@@ -1,0 +1,324 @@
+//! The flat blade and its FEE forces (DESIGN.md step 3): the blade is cut into slices
+//! across its width; per slice the profile ahead is sampled from the grid and fitted
+//! (alpha, rho, d), the surcharge `Q` taken from the pile, the FEE evaluated with the
+//! material's heuristics and filtered; the slices sum to one wrench.
+
+use crate::soil::fee::{failure_wedge, fee_at, smooth_tool_friction, FeeInput, ForceFilter};
+use crate::terrain::grid::Grid;
+use crate::terrain::profile::{fit_line, ProfileSampling};
+use crate::tool::pile::{section_over, section_shape, Pile};
+use crate::world::SceneMaterial;
+
+/// Where the blade is: its cutting edge's centre, heading and face angle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BladePose {
+    /// World position of the centre of the cutting edge, m.
+    pub edge: [f64; 3],
+    /// Heading of travel about z, rad (0 is +x).
+    pub yaw: f64,
+    /// Face angle from the horizontal, rad, leaning back (pi/2 is vertical).
+    pub angle: f64,
+}
+
+impl BladePose {
+    /// Unit vector of travel, (x, y).
+    pub fn forward(&self) -> [f64; 2] {
+        [self.yaw.cos(), self.yaw.sin()]
+    }
+
+    /// Unit vector to the blade's left, (x, y).
+    pub fn lateral(&self) -> [f64; 2] {
+        [-self.yaw.sin(), self.yaw.cos()]
+    }
+
+    /// Unit vector up the face from the cutting edge (the seed's `i_b`), world.
+    pub fn face(&self) -> [f64; 3] {
+        let f = self.forward();
+        let (s, c) = self.angle.sin_cos();
+        [-c * f[0], -c * f[1], s]
+    }
+}
+
+/// What one slice saw and did in the last step.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SliceDiag {
+    /// Cut depth perpendicular to the fitted surface `d`, m (<= 0: no contact).
+    pub depth: f64,
+    /// Fitted surface angle `alpha`, rad.
+    pub alpha: f64,
+    /// Blade angle to the surface `rho`, rad.
+    pub rho: f64,
+    /// Failure angle `beta*`, rad.
+    pub beta: f64,
+    /// Surcharge `Q` on the wedge, N per m of width (after `s_Q`).
+    pub surcharge: f64,
+    /// The FEE's singular fallback gave the force.
+    pub singular: bool,
+    /// Material index of the soil cut.
+    pub material: u16,
+    /// Void ratio of the soil cut.
+    pub void_ratio: f64,
+    /// FEE terms per unit width, N/m: gamma d^2 N_gamma, c d N_c, Q N_Q, c_a d N_ca.
+    pub terms: [f64; 4],
+    /// Soil-tool friction and adhesion after the velocity smoothing, rad and Pa.
+    pub delta: f64,
+    /// See `delta`.
+    pub adhesion: f64,
+}
+
+/// Per-slice state: the force filter and the last force (for sampling and keep-alive).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SliceState {
+    filter: ForceFilter,
+    /// Last force of the tool on the soil, along travel and up, N.
+    pub force: [f64; 2],
+    last_step: Option<u64>,
+    last_xy: [f64; 2],
+    /// What the slice saw.
+    pub diag: SliceDiag,
+}
+
+/// Sampling options of the FEE (scene `[fee]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeeSampling {
+    /// The profile.
+    pub profile: ProfileSampling,
+    /// Recompute every this many steps.
+    pub steps: u64,
+    /// Recompute only after moving this far, m.
+    pub min_distance: f64,
+    /// Keep the last force out of contact.
+    pub keep_alive: bool,
+    /// ... while within this separation, m.
+    pub keep_alive_separation: f64,
+}
+
+/// The soil's wrench on the blade.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct BladeWrench {
+    /// Total force of the tool on the soil (FEE sign convention), world, N. The force on
+    /// the blade is its negative.
+    pub force: [f64; 3],
+    /// Torque of the soil's force on the blade about the cutting edge's centre, N m.
+    pub torque: [f64; 3],
+}
+
+/// The blade: geometry, slicing and per-slice state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Blade {
+    /// Width, m.
+    pub width: f64,
+    /// Face length, m.
+    pub height: f64,
+    /// Plate thickness, m.
+    pub thickness: f64,
+    /// Per-slice state.
+    pub slices: Vec<SliceState>,
+    /// FEE sampling.
+    pub sampling: FeeSampling,
+    step: u64,
+}
+
+impl Blade {
+    /// A blade of `n` slices with the given force filter factor per slice.
+    pub fn new(
+        width: f64,
+        height: f64,
+        thickness: f64,
+        n: usize,
+        sampling: FeeSampling,
+        filter: f64,
+    ) -> Self {
+        let state = SliceState {
+            filter: ForceFilter::new(filter),
+            force: [0.0; 2],
+            last_step: None,
+            last_xy: [0.0; 2],
+            diag: SliceDiag::default(),
+        };
+        Self { width, height, thickness, slices: vec![state; n], sampling, step: 0 }
+    }
+
+    /// Width of one slice, m.
+    pub fn slice_width(&self) -> f64 {
+        self.width / self.slices.len() as f64
+    }
+
+    /// Lateral offset of slice `k`'s centre from the edge centre, m (to the left positive).
+    pub fn slice_offset(&self, k: usize) -> f64 {
+        -0.5 * self.width + (k as f64 + 0.5) * self.slice_width()
+    }
+
+    /// (x, y) of slice `k`'s point on the cutting edge.
+    pub fn slice_xy(&self, pose: &BladePose, k: usize) -> [f64; 2] {
+        let (l, o) = (pose.lateral(), self.slice_offset(k));
+        [pose.edge[0] + o * l[0], pose.edge[1] + o * l[1]]
+    }
+
+    /// Forgets the filters and the last forces (a new run).
+    pub fn reset(&mut self) {
+        for s in &mut self.slices {
+            s.filter.reset();
+            s.force = [0.0; 2];
+            s.last_step = None;
+            s.diag = SliceDiag::default();
+        }
+        self.step = 0;
+    }
+
+    /// The soil's forces for the blade at `pose` moving at `velocity` (world, m/s), from
+    /// the grid ahead, the pile's surcharge and the materials.
+    pub fn soil_forces(
+        &mut self,
+        pose: &BladePose,
+        velocity: [f64; 3],
+        grid: &Grid,
+        materials: &[SceneMaterial],
+        pile: &Pile,
+    ) -> BladeWrench {
+        let f = pose.forward();
+        let lat = pose.lateral();
+        let face = pose.face();
+        let v_along_face = velocity[0] * face[0] + velocity[1] * face[1] + velocity[2] * face[2];
+        let w_s = self.slice_width();
+        let mut wrench = BladeWrench::default();
+        let step = self.step;
+        self.step += 1;
+        for k in 0..self.slices.len() {
+            let xy = self.slice_xy(pose, k);
+            let s = &self.slices[k];
+            let moved = s.last_xy.iter().zip(&xy).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            let due = match s.last_step {
+                None => true,
+                Some(last) => step - last >= self.sampling.steps && moved >= self.sampling.min_distance,
+            };
+            if due {
+                self.update_slice(k, xy, pose, v_along_face, velocity[2], grid, materials, pile, w_s, step);
+            }
+            let [fx, fz] = self.slices[k].force;
+            let force = [fx * f[0], fx * f[1], fz];
+            for (acc, v) in wrench.force.iter_mut().zip(force) {
+                *acc += v;
+            }
+            // The force on the blade acts a third of the way up the submerged face.
+            let d = self.slices[k].diag.depth.max(0.0);
+            let up = d / self.slices[k].diag.rho.sin().max(1e-6) / 3.0;
+            let o = self.slice_offset(k);
+            let r = [o * lat[0] + up * face[0], o * lat[1] + up * face[1], up * face[2]];
+            let fb = [-force[0], -force[1], -force[2]];
+            wrench.torque[0] += r[1] * fb[2] - r[2] * fb[1];
+            wrench.torque[1] += r[2] * fb[0] - r[0] * fb[2];
+            wrench.torque[2] += r[0] * fb[1] - r[1] * fb[0];
+        }
+        wrench
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn update_slice(
+        &mut self,
+        k: usize,
+        xy: [f64; 2],
+        pose: &BladePose,
+        v_along_face: f64,
+        v_up: f64,
+        grid: &Grid,
+        materials: &[SceneMaterial],
+        pile: &Pile,
+        w_s: f64,
+        step: u64,
+    ) {
+        let sampling = self.sampling;
+        let f = pose.forward();
+        let line = fit_line(grid, xy[0], xy[1], f, &sampling.profile);
+        let alpha = line.slope.atan();
+        let dv = line.z0 - pose.edge[2];
+        let depth = dv * alpha.cos();
+        // The FEE's domain is 0 < rho < pi; a face tipped past it meets the soil edge-on.
+        let rho = (pose.angle + alpha).clamp(1e-3, std::f64::consts::PI - 1e-3);
+        let slice = &mut self.slices[k];
+        slice.last_step = Some(step);
+        slice.last_xy = xy;
+        if depth <= 0.0
+            && sampling.keep_alive
+            && -dv <= sampling.keep_alive_separation
+            && slice.diag.depth > 0.0
+        {
+            return; // keep-alive: the last force stands
+        }
+        // The soil being cut: the layer at mid-depth of the cut, just ahead of the edge.
+        let ahead = [xy[0] + sampling.profile.start * f[0], xy[1] + sampling.profile.start * f[1]];
+        let soil = grid
+            .cell_at(ahead[0], ahead[1])
+            .and_then(|(ix, iy)| grid.layer_at(grid.index(ix, iy), pose.edge[2] + 0.5 * dv.max(0.0)));
+        let Some(layer) = soil.copied() else {
+            slice.force = slice.filter.update(0.0, 0.0);
+            slice.diag = SliceDiag { depth, alpha, rho, ..SliceDiag::default() };
+            return;
+        };
+        let m = &materials[layer.material as usize];
+        let props = m.material.properties(layer.void_ratio);
+        let (delta, adhesion) = smooth_tool_friction(
+            m.tool_friction_angle,
+            props.adhesion,
+            v_along_face,
+            m.heuristics.tangent_fade,
+        );
+        let phi = props.friction_angle;
+        let wedge = failure_wedge(rho, alpha, phi, delta);
+        // Q: the pile's weight over the wedge's top, L1 = d (cot rho + cot beta).
+        let l1 = wedge.map_or(0.0, |w| depth.max(0.0) * (1.0 / rho.tan() + 1.0 / w.beta.tan()));
+        let surcharge = m.heuristics.surcharge_factor * pile_surcharge(pile, k, materials, w_s, l1);
+        let input = FeeInput {
+            depth,
+            blade_angle: rho,
+            surface_angle: alpha,
+            friction_angle: phi,
+            cohesion: props.cohesion,
+            unit_weight: props.unit_weight,
+            tool_friction_angle: delta,
+            adhesion,
+            surcharge,
+        };
+        let out = fee_at(&input, wedge, &m.heuristics.singular);
+        let (fx, fz) = m.heuristics.slice_force(&out, depth, rho, w_s, layer.void_ratio, v_up);
+        slice.force = slice.filter.update(fx, fz);
+        let d = depth.max(0.0);
+        slice.diag = SliceDiag {
+            depth,
+            alpha,
+            rho,
+            beta: out.beta,
+            surcharge,
+            singular: out.singular,
+            material: layer.material,
+            void_ratio: layer.void_ratio,
+            terms: [
+                props.unit_weight * d * d * out.n_gamma,
+                props.cohesion * d * out.n_c,
+                surcharge * out.n_q,
+                adhesion * d * out.n_ca,
+            ],
+            delta,
+            adhesion,
+        };
+    }
+}
+
+/// `Q` of slice `k`, N per m of width: the weight of the pile's section over `[0, l1]`
+/// ahead of the edge.
+pub fn pile_surcharge(pile: &Pile, k: usize, materials: &[SceneMaterial], w_s: f64, l1: f64) -> f64 {
+    let solids = pile.slice_solids(k);
+    let total: f64 = solids.iter().sum();
+    if total <= 0.0 || l1 <= 0.0 {
+        return 0.0;
+    }
+    let (mut area, mut weight, mut tan) = (0.0, 0.0, 0.0);
+    for (m, &s) in solids.iter().enumerate() {
+        let mat = &materials[m];
+        area += s * (1.0 + mat.loose_void_ratio) / w_s;
+        weight += s * mat.solid_unit_weight / w_s;
+        tan += s * mat.tan_repose;
+    }
+    let (h, b) = section_shape(area, tan / total);
+    weight * section_over(h, b, l1) / area
+}

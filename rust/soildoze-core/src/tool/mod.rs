@@ -1,0 +1,7 @@
+//! Tools that cut the soil: the flat blade, its slices and its surcharge pile.
+
+pub mod blade;
+pub mod pile;
+
+pub use blade::{Blade, BladePose, BladeWrench, SliceState};
+pub use pile::Pile;

@@ -1,0 +1,517 @@
+//! The soil world: the height grid, the scene's materials, a blade, its pile and the
+//! subsystems the scene lists, stepped in DESIGN.md's order (blade forces, carving, pile,
+//! erosion, compaction). A subsystem the scene leaves out is `None`: not allocated, not
+//! stepped.
+
+use crate::error::SimResult;
+use crate::rng::Rng;
+use crate::scene::Scene;
+use crate::soil::fee::FeeHeuristics;
+use crate::soil::state::GRAVITY;
+use crate::soil::SoilMaterial;
+use crate::terrain::compaction::{compact_cell, CompactionModel};
+use crate::terrain::erosion::{Erosion, ErosionParams};
+use crate::terrain::grid::{CellRect, Grid, Layer};
+use crate::terrain::procgen;
+use crate::terrain::profile::ProfileSampling;
+use crate::tool::blade::{Blade, BladePose, BladeWrench, FeeSampling};
+use crate::tool::pile::{section_shape, Pile};
+
+/// A scene's material with the scene's FEE settings applied and the constants the step
+/// needs, computed once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneMaterial {
+    /// The material as loaded.
+    pub material: SoilMaterial,
+    /// Its FEE heuristics with the scene's overrides.
+    pub heuristics: FeeHeuristics,
+    /// Soil-tool friction angle, rad (the scene's override or the material's).
+    pub tool_friction_angle: f64,
+    /// tan(angle of repose).
+    pub tan_repose: f64,
+    /// Void ratio of loose (moved) soil: the material's loosest, `e_max`.
+    pub loose_void_ratio: f64,
+    /// Weight per solid volume, water included: `rho_p (1 + w) g`, N/m^3.
+    pub solid_unit_weight: f64,
+}
+
+impl SceneMaterial {
+    fn new(material: SoilMaterial, scene: &Scene) -> Self {
+        let mut h = material.fee_heuristics();
+        let f = &scene.fee;
+        if let Some(v) = f.surcharge_factor {
+            h.surcharge_factor = v;
+        }
+        if let Some(v) = f.move_down_pressure_pa {
+            h.move_down_pressure = v;
+        }
+        if let Some(v) = f.move_up_pressure_pa {
+            h.move_up_pressure = v;
+        }
+        if let Some(v) = f.force_filter {
+            h.filter = v;
+        }
+        if let Some(v) = f.tangent_fade_s_per_m {
+            h.tangent_fade = v;
+        }
+        let d = &material.density;
+        Self {
+            tool_friction_angle: f
+                .tool_friction_angle_deg
+                .unwrap_or(material.strength.tool_friction_angle_deg)
+                .to_radians(),
+            tan_repose: material.erosion.angle_of_repose_deg.to_radians().tan(),
+            loose_void_ratio: d.void_ratio_max,
+            solid_unit_weight: d.particle_density_kg_m3 * (1.0 + d.water_content) * GRAVITY,
+            heuristics: h,
+            material,
+        }
+    }
+}
+
+/// The soil ledger: solid volume by where it is, m^3. `total` is constant over any run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ledger {
+    /// Solids in the grid.
+    pub grid: f64,
+    /// Solids in the blade's pile.
+    pub pile: f64,
+    /// Solids in particles.
+    pub particles: f64,
+    /// Solids that left the domain.
+    pub spilled: f64,
+}
+
+impl Ledger {
+    /// Everything: grid + pile + particles + spilled.
+    pub fn total(&self) -> f64 {
+        self.grid + self.pile + self.particles + self.spilled
+    }
+}
+
+/// Ground-truth maps of the top layer of every cell, row-major `(ny, nx)`.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct PropertyMaps {
+    /// Internal friction angle, rad.
+    pub friction_angle: Vec<f64>,
+    /// Cohesion, Pa.
+    pub cohesion: Vec<f64>,
+    /// Moist unit weight, N/m^3.
+    pub unit_weight: Vec<f64>,
+    /// Void ratio.
+    pub void_ratio: Vec<f64>,
+    /// Relative density in [0, 1].
+    pub relative_density: Vec<f64>,
+    /// Material index (into the scene's strata order); -1 where only bedrock is left.
+    pub material: Vec<i32>,
+    /// 1 where the top layer is disturbed soil.
+    pub disturbed: Vec<u8>,
+}
+
+/// The soil world of a scene.
+#[derive(Clone, Debug)]
+pub struct SoilWorld {
+    /// The scene it was built from.
+    pub scene: Scene,
+    /// The scene's materials, in strata order.
+    pub materials: Vec<SceneMaterial>,
+    /// The height grid.
+    pub grid: Grid,
+    /// The blade.
+    pub blade: Blade,
+    /// The blade's surcharge pile.
+    pub pile: Pile,
+    spilled: f64,
+    erosion: Option<(Erosion, ErosionParams, Vec<f64>, Vec<f64>)>,
+    compaction: Option<(Vec<CompactionModel>, Vec<SoilMaterial>)>,
+    dirty: CellRect,
+    prev_pose: Option<BladePose>,
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct StepReport {
+    /// The soil's wrench (tool on soil, world; torque of the force on the blade).
+    pub wrench: BladeWrench,
+    /// Solids carved from the grid this step, m^3.
+    pub carved: f64,
+}
+
+impl SoilWorld {
+    /// Builds the world of `scene`, its terrain generated from `seed`. Relative paths to
+    /// material files are taken from `base_dir`.
+    pub fn new(scene: &Scene, seed: u64, base_dir: Option<&std::path::Path>) -> SimResult<Self> {
+        let materials: Vec<SceneMaterial> =
+            scene.materials(base_dir)?.into_iter().map(|m| SceneMaterial::new(m, scene)).collect();
+        let (nx, ny) = scene.grid_size();
+        let cell = scene.grid.cell_size_m;
+        let origin = scene.grid.origin_m;
+        let rng = Rng::new(seed);
+        let surface = procgen::heights(&scene.terrain, nx, ny, cell, origin, rng.fork(1).next_u64());
+        let lowest = surface.iter().copied().fold(f64::INFINITY, f64::min);
+        let bedrock = lowest - scene.grid.bedrock_depth_m;
+        let mut grid = Grid::new(nx, ny, cell, origin, vec![bedrock; nx * ny]);
+        // Strata from the top down; each cell's column is built bottom first.
+        let strata: Vec<(f64, u16, f64)> = scene
+            .soil
+            .layers
+            .iter()
+            .zip(&materials)
+            .enumerate()
+            .map(|(k, (l, m))| {
+                let rd = l.relative_density.unwrap_or(m.material.density.relative_density);
+                (l.thickness_m.unwrap_or(f64::INFINITY), k as u16, m.material.void_ratio_at(rd))
+            })
+            .collect();
+        for (i, &z) in surface.iter().enumerate() {
+            let mut bounds = Vec::with_capacity(strata.len());
+            let mut top = z;
+            for &(t, m, e) in &strata {
+                let bottom = (top - t).max(bedrock);
+                bounds.push((bottom, top, m, e));
+                top = bottom;
+            }
+            if let Some(last) = bounds.last_mut() {
+                last.0 = bedrock; // the last stratum reaches bedrock
+            }
+            for &(bottom, top, m, e) in bounds.iter().rev() {
+                grid.push_layer(
+                    i,
+                    Layer { thickness: top - bottom, void_ratio: e, material: m, disturbed: false },
+                );
+            }
+        }
+        let b = &scene.blade;
+        let f = &scene.fee;
+        let spacing = if f.sample_spacing_m > 0.0 { f.sample_spacing_m } else { cell };
+        let start = if f.profile_start_m > 0.0 { f.profile_start_m } else { 1.5 * cell };
+        let sampling = FeeSampling {
+            profile: ProfileSampling {
+                start,
+                spacing,
+                cutoff: f.cutoff_distance_m.max(start + spacing),
+                lambda: f.weight_lambda,
+            },
+            steps: f.sampling_steps as u64,
+            min_distance: f.min_sampling_distance_m,
+            keep_alive: f.keep_alive,
+            keep_alive_separation: f.keep_alive_separation_m,
+        };
+        let blade = Blade::new(
+            b.width_m,
+            b.height_m,
+            b.thickness_m,
+            b.slices,
+            sampling,
+            materials[0].heuristics.filter,
+        );
+        let erosion = scene.erosion.as_ref().map(|e| {
+            let params = ErosionParams::new(e.max_iterations, e.rate).expect("validated by the scene");
+            let tans = materials.iter().map(|m| m.tan_repose).collect();
+            let loose = materials.iter().map(|m| m.loose_void_ratio).collect();
+            (Erosion::new(nx, ny), params, tans, loose)
+        });
+        let compaction = scene.compaction.as_ref().map(|_| {
+            let mats: Vec<SoilMaterial> = materials.iter().map(|m| m.material.clone()).collect();
+            (mats.iter().map(CompactionModel::from_material).collect(), mats)
+        });
+        Ok(Self {
+            scene: scene.clone(),
+            pile: Pile::new(b.slices, materials.len()),
+            materials,
+            grid,
+            blade,
+            spilled: 0.0,
+            erosion,
+            compaction,
+            dirty: CellRect::EMPTY,
+            prev_pose: None,
+        })
+    }
+
+    /// True when the scene has erosion.
+    pub fn has_erosion(&self) -> bool {
+        self.erosion.is_some()
+    }
+
+    /// True when the scene has compaction.
+    pub fn has_compaction(&self) -> bool {
+        self.compaction.is_some()
+    }
+
+    /// The soil ledger now.
+    pub fn ledger(&self) -> Ledger {
+        Ledger {
+            grid: self.grid.solid_volume(),
+            pile: self.pile.total(),
+            particles: 0.0,
+            spilled: self.spilled,
+        }
+    }
+
+    /// One physics step of the blade at `pose` moving at `velocity` (world, m/s).
+    pub fn step(&mut self, pose: BladePose, velocity: [f64; 3]) -> StepReport {
+        let wrench = self.blade.soil_forces(&pose, velocity, &self.grid, &self.materials, &self.pile);
+        let prev = self.prev_pose.unwrap_or(pose);
+        let f = pose.forward();
+        let travel = ((pose.edge[0] - prev.edge[0]) * f[0] + (pose.edge[1] - prev.edge[1]) * f[1]).max(0.0);
+        let carved = self.carve(&pose, travel);
+        self.move_pile(&pose, travel, velocity);
+        if let Some((erosion, params, tans, loose)) = &mut self.erosion {
+            let region = self.dirty.grown(1, self.grid.nx(), self.grid.ny());
+            self.dirty = erosion.step(&mut self.grid, tans, loose, region, params);
+        } else {
+            self.dirty = CellRect::EMPTY;
+        }
+        if let Some((models, mats)) = &self.compaction {
+            // The blade's downward push on the soil bears on the strip under its edge.
+            let push = -wrench.force[2];
+            if push > 0.0 {
+                let pressure = push / (self.blade.width * self.blade.thickness);
+                let cells = self.footprint_cells(&pose, self.blade.thickness);
+                for (i, _) in cells {
+                    if compact_cell(&mut self.grid, i, pressure, self.blade.thickness, models, mats) != 0.0 {
+                        let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
+                        self.dirty =
+                            self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+                    }
+                }
+            }
+        }
+        self.prev_pose = Some(pose);
+        StepReport { wrench, carved }
+    }
+
+    /// Cells (index, slice) whose centres lie within `behind` m behind the edge and within
+    /// the blade's width.
+    fn footprint_cells(&self, pose: &BladePose, behind: f64) -> Vec<(usize, usize)> {
+        let (f, lat) = (pose.forward(), pose.lateral());
+        let half = 0.5 * self.blade.width;
+        let (ex, ey) = (pose.edge[0], pose.edge[1]);
+        let corners = [
+            [ex + half * lat[0], ey + half * lat[1]],
+            [ex - half * lat[0], ey - half * lat[1]],
+            [ex + half * lat[0] - behind * f[0], ey + half * lat[1] - behind * f[1]],
+            [ex - half * lat[0] - behind * f[0], ey - half * lat[1] - behind * f[1]],
+        ];
+        let (x0, x1) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| (a.0.min(c[0]), a.1.max(c[0])));
+        let (y0, y1) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| (a.0.min(c[1]), a.1.max(c[1])));
+        let rect = self.grid.rect_of(x0, x1, y0, y1);
+        let w_s = self.blade.slice_width();
+        let n = self.blade.slices.len();
+        let mut out = Vec::new();
+        for iy in rect.iy0..rect.iy1 {
+            for ix in rect.ix0..rect.ix1 {
+                let [cx, cy] = self.grid.cell_center(ix, iy);
+                let (dx, dy) = (cx - ex, cy - ey);
+                let s = dx * f[0] + dy * f[1];
+                let l = dx * lat[0] + dy * lat[1];
+                if s <= 0.0 && s >= -behind && l >= -half && l < half {
+                    let k = (((l + half) / w_s) as usize).min(n - 1);
+                    out.push((self.grid.index(ix, iy), k));
+                }
+            }
+        }
+        out
+    }
+
+    /// Carving (DESIGN.md step 5): the soil above the cutting edge in the strip the blade
+    /// swept this step (its thickness plus its travel) leaves the grid for the pile of the
+    /// slice it lies in. Returns the solids carved, m^3.
+    fn carve(&mut self, pose: &BladePose, travel: f64) -> f64 {
+        let cells = self.footprint_cells(pose, self.blade.thickness + travel);
+        let z = pose.edge[2];
+        let mut carved = 0.0;
+        for (i, k) in cells {
+            if self.grid.height(i) > z {
+                let pile = &mut self.pile;
+                carved += self.grid.cut_to(i, z, |m, s, _| pile.add(k, m as usize, s));
+                let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
+                self.dirty = self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+            }
+        }
+        carved
+    }
+
+    /// Bulk section (m^2) and mean tan(repose) of slice `k`'s pile.
+    fn pile_section(&self, k: usize) -> (f64, f64) {
+        let solids = self.pile.slice_solids(k);
+        let total: f64 = solids.iter().sum();
+        if total <= 0.0 {
+            return (0.0, self.materials[0].tan_repose);
+        }
+        let w_s = self.blade.slice_width();
+        let mut area = 0.0;
+        let mut tan = 0.0;
+        for (m, &s) in solids.iter().enumerate() {
+            area += s * (1.0 + self.materials[m].loose_void_ratio) / w_s;
+            tan += s * self.materials[m].tan_repose;
+        }
+        (area, tan / total)
+    }
+
+    /// Puts `solid` m^3 of material `m` as loose soil on the cell at world (x, y), or
+    /// counts it as spilled when (x, y) is off the grid.
+    fn deposit_at(&mut self, x: f64, y: f64, m: usize, solid: f64) {
+        match self.grid.cell_at(x, y) {
+            Some((ix, iy)) => {
+                let i = self.grid.index(ix, iy);
+                self.grid.deposit(i, solid, m as u16, self.materials[m].loose_void_ratio);
+                self.dirty = self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+            }
+            None => self.spilled += solid,
+        }
+    }
+
+    /// Moves the fraction `frac` of slice `k`'s pile to the ground: over a patch from
+    /// `along.0` to `along.0 + along.1` ahead of (x, y) along `f` and `across` m to either
+    /// side along `lat`, evenly or (with `triangular`) thinning out ahead like a windrow's
+    /// free slope.
+    #[allow(clippy::too_many_arguments)]
+    fn pile_to_ground(
+        &mut self,
+        k: usize,
+        frac: f64,
+        (x, y): (f64, f64),
+        (f, lat): ([f64; 2], [f64; 2]),
+        along: (f64, f64),
+        across: f64,
+        triangular: bool,
+    ) {
+        let cell = self.grid.cell_size();
+        let n_a = ((along.1 / cell).ceil() as usize).max(1);
+        let n_c = ((2.0 * across / cell).ceil() as usize).max(1);
+        let (step_a, step_c) = (along.1 / n_a as f64, 2.0 * across / n_c as f64);
+        let weight = |j: usize| if triangular { (n_a - j) as f64 - 0.5 } else { 1.0 };
+        let total: f64 = (0..n_a).map(weight).sum::<f64>() * n_c as f64;
+        let mut parts = Vec::new();
+        self.pile.take_fraction(k, frac, |m, s| parts.push((m, s)));
+        for (m, s) in parts {
+            for j in 0..n_a {
+                let a = along.0 + (j as f64 + 0.5) * step_a;
+                let share = s * weight(j) / total;
+                for i in 0..n_c {
+                    let c = -across + (i as f64 + 0.5) * step_c;
+                    self.deposit_at(x + a * f[0] + c * lat[0], y + a * f[1] + c * lat[1], m, share);
+                }
+            }
+        }
+    }
+
+    /// The pile's motion: soil evens out between slices, spills over the top behind the
+    /// blade, leaves a windrow at each end as the blade advances, and is left on the
+    /// ground when the blade lifts above it or backs away.
+    fn move_pile(&mut self, pose: &BladePose, travel: f64, velocity: [f64; 3]) {
+        let n = self.blade.slices.len();
+        if self.pile.total() <= 0.0 {
+            return;
+        }
+        let w_s = self.blade.slice_width();
+        let cell = self.grid.cell_size();
+        let (f, lat) = (pose.forward(), pose.lateral());
+        // Lateral exchange, from a snapshot of the sections (no sweep-order bias).
+        let ex = self.scene.pile.lateral_exchange;
+        if ex > 0.0 && n > 1 {
+            let areas: Vec<f64> = (0..n).map(|k| self.pile_section(k).0).collect();
+            for k in 0..n - 1 {
+                let (a, b) = (areas[k], areas[k + 1]);
+                if a > b && a > 0.0 {
+                    self.pile.transfer(k, k + 1, ex * 0.5 * (a - b) / a);
+                } else if b > a && b > 0.0 {
+                    self.pile.transfer(k + 1, k, ex * 0.5 * (b - a) / b);
+                }
+            }
+        }
+        let top = self.blade.height * pose.angle.sin();
+        let back = self.blade.height * pose.angle.cos() + self.blade.thickness + 0.5 * cell;
+        let backing = velocity[0] * f[0] + velocity[1] * f[1] < 0.0;
+        for k in 0..n {
+            let (area, tan) = self.pile_section(k);
+            if area <= 0.0 {
+                continue;
+            }
+            let [x, y] = self.blade.slice_xy(pose, k);
+            let (h, b) = section_shape(area, tan);
+            let depth = self.blade.slices[k].diag.depth;
+            if backing || depth < -h {
+                self.release_slice(k, x, y, f, b);
+                continue;
+            }
+            // Over the top: what stands above the blade falls behind it.
+            let max_area = top * top / (2.0 * tan);
+            if area > max_area {
+                let frac = (area - max_area) / area;
+                self.pile_to_ground(k, frac, (x, y), (f, lat), (-back - cell, cell), 0.5 * w_s, false);
+            }
+            // Over the ends: each end leaves a windrow of the pile's section per metre.
+            if travel > 0.0 && (k == 0 || k == n - 1) {
+                let side = if k == 0 { -1.0 } else { 1.0 };
+                // The windrow's section spans the pile's reach b sideways, beside the end,
+                // and is laid down where the blade is now.
+                let out = 0.5 * w_s + 0.5 * b.max(cell);
+                let at = (x + side * out * lat[0], y + side * out * lat[1]);
+                let frac = (travel / w_s).min(1.0) * if n == 1 { 2.0 } else { 1.0 };
+                self.pile_to_ground(k, frac.min(1.0), at, (f, lat), (-0.5 * cell, cell), 0.5 * b.max(cell), false);
+            }
+        }
+    }
+
+    /// Leaves slice `k`'s pile on the ground ahead of (x, y) as a windrow of reach `b`.
+    fn release_slice(&mut self, k: usize, x: f64, y: f64, f: [f64; 2], b: f64) {
+        let lat = [-f[1], f[0]];
+        let half = 0.5 * self.blade.slice_width();
+        self.pile_to_ground(k, 1.0, (x, y), (f, lat), (0.0, b), half, true);
+    }
+
+    /// Leaves the whole pile on the ground ahead of the blade (the blade lifts away).
+    pub fn release_pile(&mut self, pose: &BladePose) {
+        let f = pose.forward();
+        for k in 0..self.blade.slices.len() {
+            let (area, tan) = self.pile_section(k);
+            if area > 0.0 {
+                let [x, y] = self.blade.slice_xy(pose, k);
+                let (_, b) = section_shape(area, tan);
+                self.release_slice(k, x, y, f, b);
+            }
+        }
+    }
+
+    /// Forgets the blade's motion history (a new run from a new pose).
+    pub fn reset_blade(&mut self) {
+        self.blade.reset();
+        self.prev_pose = None;
+    }
+
+    /// Ground-truth maps of the top layer's properties.
+    pub fn property_maps(&self) -> PropertyMaps {
+        let n = self.grid.nx() * self.grid.ny();
+        let mut p = PropertyMaps::default();
+        for i in 0..n {
+            match self.grid.top(i) {
+                Some(l) => {
+                    let m = &self.materials[l.material as usize].material;
+                    let props = m.properties(l.void_ratio);
+                    p.friction_angle.push(props.friction_angle);
+                    p.cohesion.push(props.cohesion);
+                    p.unit_weight.push(props.unit_weight);
+                    p.void_ratio.push(l.void_ratio);
+                    p.relative_density.push(props.relative_density);
+                    p.material.push(l.material as i32);
+                    p.disturbed.push(l.disturbed as u8);
+                }
+                None => {
+                    p.friction_angle.push(0.0);
+                    p.cohesion.push(0.0);
+                    p.unit_weight.push(0.0);
+                    p.void_ratio.push(0.0);
+                    p.relative_density.push(0.0);
+                    p.material.push(-1);
+                    p.disturbed.push(0);
+                }
+            }
+        }
+        p
+    }
+}

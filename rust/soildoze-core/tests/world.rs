@@ -1,0 +1,209 @@
+//! The soil world over whole runs: the soil ledger under random blade motion, stability
+//! on stiff and extreme cases, determinism, and scene overrides.
+use soildoze_core::assets;
+use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::rng::Rng;
+use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::tool::blade::BladePose;
+use soildoze_core::world::SoilWorld;
+
+fn ov(k: &str, v: OverrideValue) -> (String, OverrideValue) {
+    (k.to_owned(), v)
+}
+
+fn assert_sane(world: &SoilWorld) {
+    let g = &world.grid;
+    for (i, (&h, &b)) in g.surface().iter().zip(g.bedrock()).enumerate() {
+        assert!(h.is_finite(), "cell {i} height {h}");
+        assert!(h >= b - 1e-12, "cell {i} below bedrock: {h} < {b}");
+        for l in g.column(i) {
+            assert!(l.thickness > 0.0 && l.void_ratio.is_finite() && l.void_ratio > 0.0, "cell {i}: {l:?}");
+        }
+    }
+}
+
+#[test]
+fn ledger_holds_over_thousands_of_random_blade_motions() {
+    for scene_name in ["blade_default", "blade_fee"] {
+        let scene = Scene::load(scene_name, &[]).unwrap();
+        let mut world = SoilWorld::new(&scene, 7, None).unwrap();
+        let start = world.ledger().total();
+        let mut rng = Rng::new(42);
+        let dt = scene.dt_s;
+        let mut pose = BladePose { edge: [1.0, 0.0, -0.1], yaw: 0.0, angle: 80f64.to_radians() };
+        let mut vel = [0.5, 0.0, 0.0];
+        for step in 0..4000 {
+            if step % 50 == 0 {
+                // New random command: speed forward or back, turn, depth, face angle.
+                let speed = rng.uniform(-0.4, 1.2);
+                pose.yaw += rng.uniform(-0.3, 0.3);
+                let vz = rng.uniform(-0.3, 0.3);
+                let f = pose.forward();
+                vel = [speed * f[0], speed * f[1], vz];
+                pose.angle = rng.uniform(50f64, 110.0).to_radians();
+            }
+            for (p, v) in pose.edge.iter_mut().zip(vel) {
+                *p += v * dt;
+            }
+            // Keep the blade over the grid and between 0.4 m below and 0.2 m above ground.
+            pose.edge[0] = pose.edge[0].clamp(0.2, 7.8);
+            pose.edge[1] = pose.edge[1].clamp(-1.3, 1.3);
+            pose.edge[2] = pose.edge[2].clamp(-0.4, 0.2);
+            let r = world.step(pose, vel);
+            assert!(r.wrench.force.iter().chain(&r.wrench.torque).all(|v| v.is_finite()), "step {step}");
+            if step % 500 == 0 {
+                let now = world.ledger().total();
+                assert!(((now - start) / start).abs() < 1e-9, "{scene_name} step {step}: {start} -> {now}");
+            }
+        }
+        world.release_pile(&pose);
+        let end = world.ledger();
+        assert!(((end.total() - start) / start).abs() < 1e-9, "{scene_name}: {start} -> {end:?}");
+        assert_eq!(end.pile, 0.0);
+        assert_sane(&world);
+    }
+}
+
+/// A material file derived from a preset with some values replaced, in a temp folder.
+fn material_file(name: &str, from: &str, edits: &[(&str, &str)]) -> String {
+    let mut text = assets::get(&format!("soils/{from}.toml")).unwrap().to_owned();
+    for (a, b) in edits {
+        assert!(text.contains(a), "{from} has no {a}");
+        text = text.replace(a, b);
+    }
+    let dir = std::env::temp_dir().join(format!("soildoze-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[test]
+fn extreme_soils_depths_angles_and_time_steps_stay_finite_and_conserve_soil() {
+    let stiff = material_file(
+        "stiff",
+        "clay",
+        &[
+            (
+                "friction_table = [[0.55, 0.4877], [0.875, 0.4040], [1.20, 0.3249]]",
+                "friction_table = [[0.55, 1.7321]]",
+            ),
+            (
+                "cohesion_table_pa = [[0.55, 60000.0], [0.875, 30000.0], [1.20, 12000.0]]",
+                "cohesion_table_pa = [[0.55, 200000.0]]",
+            ),
+        ],
+    );
+    let soft = material_file(
+        "soft",
+        "sand",
+        &[(
+            "friction_table = [[0.50, 0.8693], [0.675, 0.7265], [0.85, 0.6009]]",
+            "friction_table = [[0.50, 0.0875]]",
+        )],
+    );
+    let mut cases = 0;
+    for material in [stiff.as_str(), soft.as_str(), "gravel"] {
+        for dt in [1.0 / 20.0, 1.0 / 60.0, 1.0 / 240.0] {
+            // 150 deg from the horizontal puts delta + rho + phi past pi for every soil here.
+            for angle_deg in [45.0, 80.0, 120.0, 150.0] {
+                for depth in [0.05, 0.3, 0.6] {
+                    let scene = Scene::load(
+                        "blade_default",
+                        &[ov("dt_s", OverrideValue::Float(dt)), ov("cell_size_m", OverrideValue::Float(0.1))],
+                    )
+                    .unwrap();
+                    let mut scene = scene;
+                    for l in &mut scene.soil.layers {
+                        l.material = material.to_owned();
+                    }
+                    let mut rig = BladeRig::new(&scene, 3, None).unwrap();
+                    let cmd = RigCommand {
+                        depth,
+                        speed: 1.0,
+                        duration: 2.0,
+                        blade_angle: Some(f64::to_radians(angle_deg)),
+                    };
+                    let (s, before, after) = rig.run(&cmd).unwrap();
+                    assert!(
+                        s.fx.iter().chain(&s.fz).all(|v| v.is_finite()),
+                        "{material} dt {dt} angle {angle_deg} depth {depth}"
+                    );
+                    assert!(((after.total() - before.total()) / before.total()).abs() < 1e-9);
+                    if angle_deg == 150.0 && depth > 0.05 {
+                        assert!(
+                            s.singular.iter().any(|&b| b),
+                            "{material}: the singular branch was never reached"
+                        );
+                    }
+                    assert_sane(&rig.world);
+                    cases += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(cases, 108);
+}
+
+#[test]
+fn same_seed_same_bits_other_seed_other_terrain() {
+    let scene = Scene::load("blade_default", &[]).unwrap();
+    let cmd = RigCommand { depth: 0.1, speed: 0.8, duration: 3.0, blade_angle: None };
+    let run = |seed| {
+        let mut rig = BladeRig::new(&scene, seed, None).unwrap();
+        let (s, _, _) = rig.run(&cmd).unwrap();
+        (s, rig.world.grid.surface().to_vec())
+    };
+    let (a, ha) = run(5);
+    let (b, hb) = run(5);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a.fx), bits(&b.fx));
+    assert_eq!(bits(&ha), bits(&hb));
+    let (_, hc) = run(6);
+    assert_ne!(bits(&ha), bits(&hc));
+}
+
+#[test]
+fn overrides_reach_scene_values_and_switch_subsystems() {
+    let s = Scene::load(
+        "blade_default",
+        &[
+            ov("cell_size_m", OverrideValue::Float(0.1)),
+            ov("blade.slices", OverrideValue::Int(4)),
+            ov("tool_friction_angle_deg", OverrideValue::Int(12)),
+            ov("erosion", OverrideValue::Bool(false)),
+        ],
+    )
+    .unwrap();
+    assert_eq!(s.grid.cell_size_m, 0.1);
+    assert_eq!(s.blade.slices, 4);
+    assert_eq!(s.fee.tool_friction_angle_deg, Some(12.0));
+    assert!(s.erosion.is_none() && s.compaction.is_some());
+    let w = SoilWorld::new(&s, 0, None).unwrap();
+    assert!(!w.has_erosion() && w.has_compaction());
+    let on = Scene::load("blade_fee", &[ov("erosion", OverrideValue::Bool(true))]).unwrap();
+    assert!(on.erosion.is_some());
+
+    let err =
+        Scene::load("blade_fee", &[ov("cell_size", OverrideValue::Float(0.1))]).unwrap_err().to_string();
+    assert!(err.contains("cell_size") && err.contains("grid.cell_size_m"), "{err}");
+    let err =
+        Scene::load("blade_fee", &[ov("slices", OverrideValue::Str("many".into()))]).unwrap_err().to_string();
+    assert!(err.contains("slices") && err.contains("integer"), "{err}");
+    let err = Scene::load("blade_fee", &[ov("dt_s", OverrideValue::Float(-1.0))]).unwrap_err().to_string();
+    assert!(err.contains("dt_s") && err.contains("-1"), "{err}");
+    let err = Scene::load("nowhere", &[]).unwrap_err().to_string();
+    assert!(err.contains("blade_fee") && err.contains("nowhere"), "{err}");
+}
+
+#[test]
+fn every_scene_in_envs_loads_and_steps() {
+    for name in Scene::names() {
+        let scene = Scene::load(name, &[]).unwrap();
+        let mut rig = BladeRig::new(&scene, 1, None).unwrap();
+        let (s, before, after) =
+            rig.run(&RigCommand { depth: 0.1, speed: 0.5, duration: 1.0, blade_angle: None }).unwrap();
+        assert!(s.fx.iter().all(|v| v.is_finite()) && s.fx.last().unwrap() > &0.0, "{name}");
+        assert!(((after.total() - before.total()) / before.total()).abs() < 1e-9, "{name}");
+    }
+}

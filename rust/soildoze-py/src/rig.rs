@@ -1,0 +1,280 @@
+//! `soildoze.BladeRig`: the blade rig over a scene (conversion only; the physics is in
+//! `soildoze_core::rig`).
+
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::soil::fee::smooth_tool_friction;
+use soildoze_core::SimError;
+
+use crate::errors;
+
+/// Converts `**overrides` into scene overrides, refusing values TOML cannot hold.
+pub fn overrides_from(
+    py: Python<'_>,
+    kwargs: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Vec<(String, OverrideValue)>> {
+    let mut out = Vec::new();
+    let Some(kwargs) = kwargs else { return Ok(out) };
+    for (k, v) in kwargs.iter() {
+        let key: String = k.extract()?;
+        // bool before int: Python's bool is an int.
+        let value = if let Ok(b) = v.cast::<pyo3::types::PyBool>() {
+            OverrideValue::Bool(b.is_true())
+        } else if let Ok(i) = v.extract::<i64>() {
+            OverrideValue::Int(i)
+        } else if let Ok(f) = v.extract::<f64>() {
+            OverrideValue::Float(f)
+        } else if let Ok(s) = v.extract::<String>() {
+            OverrideValue::Str(s)
+        } else {
+            let got = v.get_type().name()?.to_string();
+            return Err(errors::to_py(py, SimError::invalid(&key, "a number, bool or string", got)));
+        };
+        out.push((key, value));
+    }
+    Ok(out)
+}
+
+/// Loads a scene by name or path with `soil` (every stratum's material) and overrides.
+pub fn load_scene(
+    py: Python<'_>,
+    scene: &str,
+    soil: Option<&str>,
+    overrides: &[(String, OverrideValue)],
+) -> PyResult<(Scene, Option<std::path::PathBuf>)> {
+    let mut s = Scene::load(scene, overrides).map_err(|e| errors::to_py(py, e))?;
+    if let Some(soil) = soil {
+        for l in &mut s.soil.layers {
+            l.material = soil.to_owned();
+        }
+    }
+    let base = std::path::Path::new(scene)
+        .parent()
+        .filter(|p| scene.ends_with(".toml") && !p.as_os_str().is_empty());
+    Ok((s, base.map(|p| p.to_path_buf())))
+}
+
+/// The seed's simplified blade environment: a kinematic blade, commanded by depth,
+/// horizontal speed and face angle, cutting the soil of a scene.
+#[pyclass(name = "BladeRig", module = "soildoze")]
+pub struct PyBladeRig {
+    rig: BladeRig,
+}
+
+fn dict_of_series<'py>(py: Python<'py>, cols: Vec<(&str, Vec<f64>)>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in cols {
+        d.set_item(k, PyArray1::from_vec(py, v))?;
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl PyBladeRig {
+    /// A rig for `scene` (a name under envs/ or a path), every stratum of soil `soil` if
+    /// given, terrain from `seed`; `**overrides` set scene values by key or dotted path.
+    #[new]
+    #[pyo3(signature = (scene = None, soil = None, seed = 0, **overrides))]
+    fn new(
+        py: Python<'_>,
+        scene: Option<std::path::PathBuf>,
+        soil: Option<&str>,
+        seed: u64,
+        overrides: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let ov = overrides_from(py, overrides)?;
+        let scene = scene.map_or_else(|| "blade_fee".to_owned(), |p| p.to_string_lossy().into_owned());
+        let (s, base) = load_scene(py, &scene, soil, &ov)?;
+        let rig = BladeRig::new(&s, seed, base).map_err(|e| errors::to_py(py, e))?;
+        Ok(Self { rig })
+    }
+
+    /// Runs a constant-depth cut at `speed` for `duration` from the scene's start, the
+    /// blade at `blade_angle` (rad from the horizontal; the scene's if None). With
+    /// `reset`, the terrain is regenerated first, so every run is independent. Returns a
+    /// dict of numpy time series (one entry per physics step) and the soil ledger.
+    #[pyo3(signature = (*, depth, speed, duration, blade_angle = None, reset = true))]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        depth: f64,
+        speed: f64,
+        duration: f64,
+        blade_angle: Option<f64>,
+        reset: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let cmd = RigCommand { depth, speed, duration, blade_angle };
+        let rig = &mut self.rig;
+        let result = py.detach(|| {
+            if reset {
+                rig.reset()?;
+            }
+            rig.run(&cmd)
+        });
+        let (s, before, after) = result.map_err(|e| errors::to_py(py, e))?;
+        let singular: Vec<bool> = s.singular.clone();
+        let d = dict_of_series(
+            py,
+            vec![
+                ("t", s.t),
+                ("x", s.x),
+                ("z", s.z),
+                ("fx", s.fx),
+                ("fz", s.fz),
+                ("depth", s.depth),
+                ("surcharge", s.surcharge),
+                ("alpha", s.alpha),
+                ("rho", s.rho),
+                ("beta", s.beta),
+                ("pile_solid_m3", s.pile_solid),
+                ("carved_solid_m3", s.carved),
+            ],
+        )?;
+        d.set_item("singular", PyArray1::from_vec(py, singular))?;
+        d.set_item("soil_solid_m3_before", before.total())?;
+        d.set_item("soil_solid_m3_after", after.total())?;
+        d.set_item("spilled_solid_m3", after.spilled)?;
+        Ok(d)
+    }
+
+    /// Blade width, m.
+    #[getter]
+    fn blade_width(&self) -> f64 {
+        self.rig.world.blade.width
+    }
+
+    /// Physics time step, s.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.rig.world.scene.dt_s
+    }
+
+    /// Cell size of the grid, m.
+    #[getter]
+    fn cell_size(&self) -> f64 {
+        self.rig.world.grid.cell_size()
+    }
+
+    /// World (x, y) of the grid's corner, m.
+    #[getter]
+    fn origin(&self) -> (f64, f64) {
+        let o = self.rig.world.grid.origin();
+        (o[0], o[1])
+    }
+
+    /// The scene's name.
+    #[getter]
+    fn scene_name(&self) -> String {
+        self.rig.world.scene.name.clone()
+    }
+
+    /// Surface heights, m, a numpy array of shape (ny, nx) (a copy).
+    #[getter]
+    fn heights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let g = &self.rig.world.grid;
+        PyArray1::from_slice(py, g.surface()).reshape([g.ny(), g.nx()])
+    }
+
+    /// Bedrock heights, m, shape (ny, nx).
+    #[getter]
+    fn bedrock<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let g = &self.rig.world.grid;
+        PyArray1::from_slice(py, g.bedrock()).reshape([g.ny(), g.nx()])
+    }
+
+    /// The soil ledger now, m^3 of solids: grid, pile, particles, spilled and total.
+    fn ledger<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let l = self.rig.world.ledger();
+        let d = PyDict::new(py);
+        d.set_item("grid", l.grid)?;
+        d.set_item("pile", l.pile)?;
+        d.set_item("particles", l.particles)?;
+        d.set_item("spilled", l.spilled)?;
+        d.set_item("total", l.total())?;
+        Ok(d)
+    }
+
+    /// Ground-truth maps of the top layer, each of shape (ny, nx): friction_angle (rad),
+    /// cohesion (Pa), unit_weight (N/m^3), void_ratio, relative_density, material (index
+    /// into the scene's strata, -1 for bare bedrock), disturbed (0/1).
+    fn property_maps<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let g = &self.rig.world.grid;
+        let shape = [g.ny(), g.nx()];
+        let p = self.rig.world.property_maps();
+        let d = PyDict::new(py);
+        for (k, v) in [
+            ("friction_angle", p.friction_angle),
+            ("cohesion", p.cohesion),
+            ("unit_weight", p.unit_weight),
+            ("void_ratio", p.void_ratio),
+            ("relative_density", p.relative_density),
+        ] {
+            d.set_item(k, PyArray1::from_vec(py, v).reshape(shape)?)?;
+        }
+        d.set_item("material", PyArray1::from_vec(py, p.material).reshape(shape)?)?;
+        d.set_item("disturbed", PyArray1::from_vec(py, p.disturbed).reshape(shape)?)?;
+        Ok(d)
+    }
+
+    /// The keyword arguments of `soildoze.fee` for this rig's blade and top soil at
+    /// `depth` on flat ground with no surcharge. With `speed`, the soil-tool friction and
+    /// adhesion carry the velocity smoothing the rig applies at that speed.
+    #[pyo3(signature = (depth, speed = None))]
+    fn fee_inputs<'py>(
+        &self,
+        py: Python<'py>,
+        depth: f64,
+        speed: Option<f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let w = &self.rig.world;
+        let m = &w.materials[0];
+        let rd = w.scene.soil.layers[0].relative_density.unwrap_or(m.material.density.relative_density);
+        let p = m.material.properties(m.material.void_ratio_at(rd));
+        let angle = w.scene.blade.angle_deg.to_radians();
+        let (delta, adhesion) = match speed {
+            // The rig's blade moves along +x: its velocity along the face is -v cos(angle).
+            Some(v) => smooth_tool_friction(
+                m.tool_friction_angle,
+                p.adhesion,
+                -v * angle.cos(),
+                m.heuristics.tangent_fade,
+            ),
+            None => (m.tool_friction_angle, p.adhesion),
+        };
+        let d = PyDict::new(py);
+        d.set_item("depth", depth)?;
+        d.set_item("blade_angle", angle)?;
+        d.set_item("surface_angle", 0.0)?;
+        d.set_item("friction_angle", p.friction_angle)?;
+        d.set_item("cohesion", p.cohesion)?;
+        d.set_item("unit_weight", p.unit_weight)?;
+        d.set_item("tool_friction_angle", delta)?;
+        d.set_item("adhesion", adhesion)?;
+        d.set_item("surcharge", 0.0)?;
+        d.set_item("singular_force_per_depth", m.heuristics.singular.force_per_depth)?;
+        d.set_item("singular_depth_offset", m.heuristics.singular.depth_offset)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let w = &self.rig.world;
+        format!(
+            "BladeRig(scene={:?}, grid={}x{} @ {} m, blade {} m x {} slices)",
+            w.scene.name,
+            w.grid.nx(),
+            w.grid.ny(),
+            w.grid.cell_size(),
+            w.blade.width,
+            w.blade.slices.len()
+        )
+    }
+}
+
+/// The names of the embedded scenes.
+#[pyfunction]
+pub fn scenes() -> Vec<&'static str> {
+    Scene::names()
+}
