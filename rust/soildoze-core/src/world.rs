@@ -453,7 +453,15 @@ impl SoilWorld {
                 let out = 0.5 * w_s + 0.5 * b.max(cell);
                 let at = (x + side * out * lat[0], y + side * out * lat[1]);
                 let frac = (travel / w_s).min(1.0) * if n == 1 { 2.0 } else { 1.0 };
-                self.pile_to_ground(k, frac.min(1.0), at, (f, lat), (-0.5 * cell, cell), 0.5 * b.max(cell), false);
+                self.pile_to_ground(
+                    k,
+                    frac.min(1.0),
+                    at,
+                    (f, lat),
+                    (-0.5 * cell, cell),
+                    0.5 * b.max(cell),
+                    false,
+                );
             }
         }
     }

@@ -105,7 +105,7 @@ fn extreme_soils_depths_angles_and_time_steps_stay_finite_and_conserve_soil() {
     let mut cases = 0;
     for material in [stiff.as_str(), soft.as_str(), "gravel"] {
         for dt in [1.0 / 20.0, 1.0 / 60.0, 1.0 / 240.0] {
-            // 150 deg from the horizontal puts delta + rho + phi past pi for every soil here.
+            // 150 deg from the horizontal crosses the FEE singularity for the stiff clay.
             for angle_deg in [45.0, 80.0, 120.0, 150.0] {
                 for depth in [0.05, 0.3, 0.6] {
                     let scene = Scene::load(
@@ -130,7 +130,9 @@ fn extreme_soils_depths_angles_and_time_steps_stay_finite_and_conserve_soil() {
                         "{material} dt {dt} angle {angle_deg} depth {depth}"
                     );
                     assert!(((after.total() - before.total()) / before.total()).abs() < 1e-9);
-                    if angle_deg == 150.0 && depth > 0.05 {
+                    // Stiff clay: rho + phi - |delta| = 150 + 60 - 15 > 180 deg, singular
+                    // whichever way the smoothed friction points.
+                    if material == stiff && angle_deg == 150.0 && depth > 0.05 {
                         assert!(
                             s.singular.iter().any(|&b| b),
                             "{material}: the singular branch was never reached"
