@@ -124,7 +124,10 @@ pub struct SoilWorld {
     spilled: f64,
     erosion: Option<(Erosion, ErosionParams, Vec<f64>, Vec<f64>)>,
     compaction: Option<(Vec<CompactionModel>, Vec<SoilMaterial>)>,
-    dirty: CellRect,
+    /// Tiles of `TILE` x `TILE` cells whose slopes may exceed repose: where erosion looks
+    /// next step. Tiles rather than one bounding box, so two windrows far apart do not make
+    /// erosion sweep the flat trench between them.
+    dirty_tiles: Vec<bool>,
     prev_pose: Option<BladePose>,
 }
 
@@ -224,7 +227,7 @@ impl SoilWorld {
             spilled: 0.0,
             erosion,
             compaction,
-            dirty: CellRect::EMPTY,
+            dirty_tiles: vec![false; nx.div_ceil(TILE) * ny.div_ceil(TILE)],
             prev_pose: None,
         })
     }
@@ -257,11 +260,38 @@ impl SoilWorld {
         let travel = ((pose.edge[0] - prev.edge[0]) * f[0] + (pose.edge[1] - prev.edge[1]) * f[1]).max(0.0);
         let carved = self.carve(&pose, travel);
         self.move_pile(&pose, travel, velocity);
-        if let Some((erosion, params, tans, loose)) = &mut self.erosion {
-            let region = self.dirty.grown(1, self.grid.nx(), self.grid.ny());
-            self.dirty = erosion.step(&mut self.grid, tans, loose, region, params);
-        } else {
-            self.dirty = CellRect::EMPTY;
+        if self.erosion.is_some() {
+            // The blade's face holds the soil ahead of its edge and the plate the trench
+            // under it: no slumping across the blade.
+            let held = self.footprint_cells_band(
+                &pose,
+                self.blade.thickness + self.grid.cell_size(),
+                self.grid.cell_size(),
+            );
+            let (erosion, params, tans, loose) = self.erosion.as_mut().expect("checked");
+            for &(i, _) in &held {
+                erosion.held_mut()[i] = true;
+            }
+            // Tiles in index order, each relaxed with a one-cell margin: a fixed order, so the
+            // result is reproducible.
+            let (nx, ny) = (self.grid.nx(), self.grid.ny());
+            let tx = nx.div_ceil(TILE);
+            let tiles: Vec<usize> = (0..self.dirty_tiles.len()).filter(|&t| self.dirty_tiles[t]).collect();
+            self.dirty_tiles.fill(false);
+            let mut changed = Vec::with_capacity(tiles.len());
+            for t in tiles {
+                let (ix0, iy0) = ((t % tx) * TILE, (t / tx) * TILE);
+                let tile = CellRect { ix0, ix1: (ix0 + TILE).min(nx), iy0, iy1: (iy0 + TILE).min(ny) };
+                changed.push(erosion.step(&mut self.grid, tans, loose, tile.grown(1, nx, ny), params));
+            }
+            for &(i, _) in &held {
+                erosion.held_mut()[i] = false;
+            }
+            for r in changed {
+                self.mark_dirty(r);
+            }
+        } else if !self.dirty_tiles.is_empty() {
+            self.dirty_tiles.fill(false);
         }
         if let Some((models, mats)) = &self.compaction {
             // The blade's downward push on the soil bears on the strip under its edge.
@@ -269,11 +299,16 @@ impl SoilWorld {
             if push > 0.0 {
                 let pressure = push / (self.blade.width * self.blade.thickness);
                 let cells = self.footprint_cells(&pose, self.blade.thickness);
+                let mut settled = Vec::new();
                 for (i, _) in cells {
                     if compact_cell(&mut self.grid, i, pressure, self.blade.thickness, models, mats) != 0.0 {
+                        settled.push(i);
+                    }
+                }
+                for i in settled {
+                    if self.steep_next_to(i, &pose) {
                         let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
-                        self.dirty =
-                            self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+                        self.mark_dirty(CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
                     }
                 }
             }
@@ -285,12 +320,18 @@ impl SoilWorld {
     /// Cells (index, slice) whose centres lie within `behind` m behind the edge and within
     /// the blade's width.
     fn footprint_cells(&self, pose: &BladePose, behind: f64) -> Vec<(usize, usize)> {
+        self.footprint_cells_band(pose, behind, 0.0)
+    }
+
+    /// Cells (index, slice) whose centres lie from `behind` m behind the edge to `ahead` m
+    /// ahead of it, within the blade's width.
+    fn footprint_cells_band(&self, pose: &BladePose, behind: f64, ahead: f64) -> Vec<(usize, usize)> {
         let (f, lat) = (pose.forward(), pose.lateral());
         let half = 0.5 * self.blade.width;
         let (ex, ey) = (pose.edge[0], pose.edge[1]);
         let corners = [
-            [ex + half * lat[0], ey + half * lat[1]],
-            [ex - half * lat[0], ey - half * lat[1]],
+            [ex + half * lat[0] + ahead * f[0], ey + half * lat[1] + ahead * f[1]],
+            [ex - half * lat[0] + ahead * f[0], ey - half * lat[1] + ahead * f[1]],
             [ex + half * lat[0] - behind * f[0], ey + half * lat[1] - behind * f[1]],
             [ex - half * lat[0] - behind * f[0], ey - half * lat[1] - behind * f[1]],
         ];
@@ -308,7 +349,7 @@ impl SoilWorld {
                 let (dx, dy) = (cx - ex, cy - ey);
                 let s = dx * f[0] + dy * f[1];
                 let l = dx * lat[0] + dy * lat[1];
-                if s <= 0.0 && s >= -behind && l >= -half && l < half {
+                if s <= ahead && s >= -behind && l >= -half && l < half {
                     let k = (((l + half) / w_s) as usize).min(n - 1);
                     out.push((self.grid.index(ix, iy), k));
                 }
@@ -328,11 +369,50 @@ impl SoilWorld {
             if self.grid.height(i) > z {
                 let pile = &mut self.pile;
                 carved += self.grid.cut_to(i, z, |m, s, _| pile.add(k, m as usize, s));
-                let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
-                self.dirty = self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+                // Only a cut that leaves a step steeper than any repose can erode: the
+                // blade's ends and changes of its height, not the flat floor between.
+                if self.erosion.is_some() && self.steep_next_to(i, pose) {
+                    let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
+                    self.mark_dirty(CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+                }
             }
         }
         carved
+    }
+
+    /// Marks the tiles that `rect` (grown by one cell) overlaps for erosion next step.
+    fn mark_dirty(&mut self, rect: CellRect) {
+        if rect.is_empty() || self.erosion.is_none() {
+            return;
+        }
+        let r = rect.grown(1, self.grid.nx(), self.grid.ny());
+        let tx = self.grid.nx().div_ceil(TILE);
+        for ty in r.iy0 / TILE..=(r.iy1 - 1) / TILE {
+            for tx_i in r.ix0 / TILE..=(r.ix1 - 1) / TILE {
+                self.dirty_tiles[ty * tx + tx_i] = true;
+            }
+        }
+    }
+
+    /// True when cell `i` differs from a 4-neighbour by more than the gentlest repose
+    /// slope allows over one cell. Neighbours ahead of the blade's edge do not count: the
+    /// face holds that soil.
+    fn steep_next_to(&self, i: usize, pose: &BladePose) -> bool {
+        let (nx, ny) = (self.grid.nx(), self.grid.ny());
+        let limit =
+            self.grid.cell_size() * self.materials.iter().map(|m| m.tan_repose).fold(f64::INFINITY, f64::min);
+        let h = self.grid.height(i);
+        let (ix, iy) = (i % nx, i / nx);
+        let f = pose.forward();
+        let steep = |j: usize| {
+            let [cx, cy] = self.grid.cell_center(j % nx, j / nx);
+            let ahead = (cx - pose.edge[0]) * f[0] + (cy - pose.edge[1]) * f[1] > 0.0;
+            !ahead && (self.grid.height(j) - h).abs() > limit
+        };
+        (ix > 0 && steep(i - 1))
+            || (ix + 1 < nx && steep(i + 1))
+            || (iy > 0 && steep(i - nx))
+            || (iy + 1 < ny && steep(i + nx))
     }
 
     /// Bulk section (m^2) and mean tan(repose) of slice `k`'s pile.
@@ -359,7 +439,7 @@ impl SoilWorld {
             Some((ix, iy)) => {
                 let i = self.grid.index(ix, iy);
                 self.grid.deposit(i, solid, m as u16, self.materials[m].loose_void_ratio);
-                self.dirty = self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
+                self.mark_dirty(CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
             }
             None => self.spilled += solid,
         }
@@ -367,8 +447,8 @@ impl SoilWorld {
 
     /// Moves the fraction `frac` of slice `k`'s pile to the ground: over a patch from
     /// `along.0` to `along.0 + along.1` ahead of (x, y) along `f` and `across` m to either
-    /// side along `lat`, evenly or (with `triangular`) thinning out ahead like a windrow's
-    /// free slope.
+    /// side along `lat`, evenly or, where `taper` says so (along, across), thinning out
+    /// towards +f and towards +lat like a windrow's free slope.
     #[allow(clippy::too_many_arguments)]
     fn pile_to_ground(
         &mut self,
@@ -378,22 +458,23 @@ impl SoilWorld {
         (f, lat): ([f64; 2], [f64; 2]),
         along: (f64, f64),
         across: f64,
-        triangular: bool,
+        taper: (bool, bool),
     ) {
         let cell = self.grid.cell_size();
         let n_a = ((along.1 / cell).ceil() as usize).max(1);
         let n_c = ((2.0 * across / cell).ceil() as usize).max(1);
         let (step_a, step_c) = (along.1 / n_a as f64, 2.0 * across / n_c as f64);
-        let weight = |j: usize| if triangular { (n_a - j) as f64 - 0.5 } else { 1.0 };
-        let total: f64 = (0..n_a).map(weight).sum::<f64>() * n_c as f64;
+        let w_a = |j: usize| if taper.0 { (n_a - j) as f64 - 0.5 } else { 1.0 };
+        let w_c = |i: usize| if taper.1 { (n_c - i) as f64 - 0.5 } else { 1.0 };
+        let total: f64 = (0..n_a).map(w_a).sum::<f64>() * (0..n_c).map(w_c).sum::<f64>();
         let mut parts = Vec::new();
         self.pile.take_fraction(k, frac, |m, s| parts.push((m, s)));
         for (m, s) in parts {
             for j in 0..n_a {
                 let a = along.0 + (j as f64 + 0.5) * step_a;
-                let share = s * weight(j) / total;
                 for i in 0..n_c {
                     let c = -across + (i as f64 + 0.5) * step_c;
+                    let share = s * w_a(j) * w_c(i) / total;
                     self.deposit_at(x + a * f[0] + c * lat[0], y + a * f[1] + c * lat[1], m, share);
                 }
             }
@@ -443,7 +524,15 @@ impl SoilWorld {
             let max_area = top * top / (2.0 * tan);
             if area > max_area {
                 let frac = (area - max_area) / area;
-                self.pile_to_ground(k, frac, (x, y), (f, lat), (-back - cell, cell), 0.5 * w_s, false);
+                self.pile_to_ground(
+                    k,
+                    frac,
+                    (x, y),
+                    (f, lat),
+                    (-back - cell, cell),
+                    0.5 * w_s,
+                    (false, false),
+                );
             }
             // Over the ends: each end leaves a windrow of the pile's section per metre.
             if travel > 0.0 && (k == 0 || k == n - 1) {
@@ -453,14 +542,16 @@ impl SoilWorld {
                 let out = 0.5 * w_s + 0.5 * b.max(cell);
                 let at = (x + side * out * lat[0], y + side * out * lat[1]);
                 let frac = (travel / w_s).min(1.0) * if n == 1 { 2.0 } else { 1.0 };
+                // Tapering outwards (along side * lat): a triangular section at repose.
+                let outward = [side * lat[0], side * lat[1]];
                 self.pile_to_ground(
                     k,
                     frac.min(1.0),
                     at,
-                    (f, lat),
+                    (f, outward),
                     (-0.5 * cell, cell),
                     0.5 * b.max(cell),
-                    false,
+                    (false, true),
                 );
             }
         }
@@ -470,7 +561,7 @@ impl SoilWorld {
     fn release_slice(&mut self, k: usize, x: f64, y: f64, f: [f64; 2], b: f64) {
         let lat = [-f[1], f[0]];
         let half = 0.5 * self.blade.slice_width();
-        self.pile_to_ground(k, 1.0, (x, y), (f, lat), (0.0, b), half, true);
+        self.pile_to_ground(k, 1.0, (x, y), (f, lat), (0.0, b), half, (true, false));
     }
 
     /// Leaves the whole pile on the ground ahead of the blade (the blade lifts away).
@@ -523,3 +614,6 @@ impl SoilWorld {
         p
     }
 }
+
+/// Side of the square tiles erosion tracks, cells.
+const TILE: usize = 8;
