@@ -1,0 +1,155 @@
+"""Error against run time of the soil model's fidelity knobs: ``python -m soildoze.fidelity``.
+
+For each knob (cell size, physics time step, blade slices), every other value at the scene
+default, it runs the blade rig and reports:
+
+* ``fee_err``: in ``blade_fee`` (flat ground, surcharge off), the relative error of the mean
+  horizontal force over the first 0.5 m of a 0.1 m cut against ``soildoze.fee(...) * width``;
+* ``ref_err``: in ``blade_default`` (procedural layered ground, erosion, compaction, pile),
+  the relative error of the mean horizontal force over the run against the finest setting of
+  that knob;
+* ``ledger``: the largest relative change of the soil ledger over both runs;
+* ``cost``: wall time of the ``blade_default`` run per simulated second, microseconds.
+
+It prints a Markdown table and saves ``fidelity.md`` and a PNG plot of error against cost
+into ``--out`` (default ``out/fidelity``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import soildoze
+
+KNOBS: dict[str, list[Any]] = {
+    "cell_size_m": [0.2, 0.1, 0.05, 0.025],
+    "dt_s": [1 / 30, 1 / 60, 1 / 120, 1 / 240],
+    "slices": [1, 2, 5, 10, 20],
+}
+QUICK_KNOBS: dict[str, list[Any]] = {
+    "cell_size_m": [0.2, 0.1],
+    "dt_s": [1 / 30, 1 / 60],
+    "slices": [2, 10],
+}
+DEPTH_M, SPEED_M_S = 0.1, 0.5
+
+
+@dataclass
+class Row:
+    """One setting's figures."""
+
+    knob: str
+    value: Any
+    fee_err: float
+    mean_fx: float
+    ledger: float
+    cost_us: float
+    ref_err: float = float("nan")
+
+
+def _ledger_error(run: dict[str, Any]) -> float:
+    before, after = run["soil_solid_m3_before"], run["soil_solid_m3_after"]
+    return abs(after - before) / before
+
+
+def measure(knob: str, value: Any, duration_s: float) -> Row:
+    """Runs both scenes with one knob set and returns its figures."""
+    kwargs = {knob: value}
+    fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **kwargs)
+    run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
+    first = (run["x"] - run["x"][0]) <= 0.5
+    analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
+    fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
+    rig = soildoze.BladeRig("blade_default", seed=0, **kwargs)
+    start = time.perf_counter()
+    full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
+    wall = time.perf_counter() - start
+    return Row(knob, value, fee_err, float(full["fx"].mean()),
+               max(_ledger_error(run), _ledger_error(full)), wall / duration_s * 1e6)
+
+
+def study(knobs: dict[str, list[Any]], duration_s: float) -> list[Row]:
+    """Measures every setting of every knob; the finest setting is the reference."""
+    rows: list[Row] = []
+    for knob, values in knobs.items():
+        measured = [measure(knob, v, duration_s) for v in values]
+        finest = measured[-1]  # values are listed coarse to fine
+        for r in measured:
+            r.ref_err = abs(r.mean_fx / finest.mean_fx - 1.0)
+        rows.extend(measured)
+    return rows
+
+
+def _fmt(knob: str, value: Any) -> str:
+    if knob == "dt_s":
+        return f"1/{round(1 / value)}"
+    return f"{value:g}"
+
+
+def table(rows: list[Row]) -> str:
+    """The Markdown table of the study."""
+    lines = ["| knob | value | fee_err | ref_err | ledger | cost (us per sim. s) |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r.knob} | {_fmt(r.knob, r.value)} | {r.fee_err:.2e} | {r.ref_err:.2e} | "
+                     f"{r.ledger:.1e} | {r.cost_us:,.0f} |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[Row], path: pathlib.Path) -> None:
+    """Saves error against cost, one line per knob, log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for knob in dict.fromkeys(r.knob for r in rows):
+        # The finest setting is the reference (error 0 by definition): not drawn.
+        sel = [r for r in rows if r.knob == knob][:-1]
+        cost = [r.cost_us for r in sel]
+        err = [max(r.ref_err, 1e-6) for r in sel]
+        ax.plot(cost, err, marker="o", label=knob)
+        for r, c, e in zip(sel, cost, err, strict=True):
+            ax.annotate(_fmt(r.knob, r.value), (c, e), textcoords="offset points", xytext=(4, 4),
+                        fontsize=8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("cost, us of wall time per simulated second (blade_default)")
+    ax.set_ylabel("force error against the knob's finest setting")
+    ax.set_title("SoilDoze blade rig: error against run time")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Runs the study and writes the table and the plot."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="two values per knob, short runs")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/fidelity"))
+    args = parser.parse_args(argv)
+    knobs = QUICK_KNOBS if args.quick else KNOBS
+    rows = study(knobs, duration_s=1.0 if args.quick else 4.0)
+    text = table(rows)
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "fidelity.md").write_text(text + "\n")
+    plot(rows, args.out / "fidelity.png")
+    worst = max(r.ledger for r in rows)
+    print(f"\nworst soil-ledger error {worst:.1e}; wrote {args.out / 'fidelity.md'} and "
+          f"{args.out / 'fidelity.png'}")
+    if not np.isfinite([r.mean_fx for r in rows]).all():
+        raise SystemExit("non-finite force in the study")
+
+
+if __name__ == "__main__":
+    main()
