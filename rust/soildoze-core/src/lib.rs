@@ -11,6 +11,7 @@ pub mod scene;
 pub mod soil;
 pub mod terrain;
 pub mod tool;
+pub mod vehicle;
 pub mod world;
 
 pub use error::{SimError, SimResult};

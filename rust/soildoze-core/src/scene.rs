@@ -169,6 +169,22 @@ impl Default for ErosionConfig {
     }
 }
 
+/// The machine that carries the blade (`[vehicle]`); without it the blade is kinematic
+/// (the blade rig).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSceneConfig {
+    /// An embedded vehicle (`ctl`, from `envs/vehicles/`) or a path to a vehicle file.
+    pub model: String,
+    /// Start: chassis centre x, m.
+    pub start_x_m: f64,
+    /// Start: chassis centre y, m.
+    pub start_y_m: f64,
+    /// Start: heading, degrees from +x.
+    #[serde(default)]
+    pub yaw_deg: f64,
+}
+
 /// Compaction under the blade's vertical load.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -204,6 +220,9 @@ pub struct Scene {
     /// Compaction, on when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub compaction: Option<CompactionConfig>,
+    /// The machine, when present.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<VehicleSceneConfig>,
 }
 
 /// An override's value, as Python or a command line gives it.

@@ -200,14 +200,15 @@ impl SoilWorld {
             keep_alive: f.keep_alive,
             keep_alive_separation: f.keep_alive_separation_m,
         };
-        let blade = Blade::new(
-            b.width_m,
-            b.height_m,
-            b.thickness_m,
-            b.slices,
-            sampling,
-            materials[0].heuristics.filter,
-        );
+        // A machine's blade has the machine's geometry; the scene still sets the slicing.
+        let (width, height, thickness) = match &scene.vehicle {
+            Some(v) => {
+                let cfg = crate::vehicle::CtlConfig::load(&v.model)?;
+                (cfg.blade.width_m, cfg.blade.height_m, cfg.blade.thickness_m)
+            }
+            None => (b.width_m, b.height_m, b.thickness_m),
+        };
+        let blade = Blade::new(width, height, thickness, b.slices, sampling, materials[0].heuristics.filter);
         let erosion = scene.erosion.as_ref().map(|e| {
             let params = ErosionParams::new(e.max_iterations, e.rate).expect("validated by the scene");
             let tans = materials.iter().map(|m| m.tan_repose).collect();
@@ -574,6 +575,26 @@ impl SoilWorld {
                 let (_, b) = section_shape(area, tan);
                 self.release_slice(k, x, y, f, b);
             }
+        }
+    }
+
+    /// The material index and properties of the top soil at world (x, y), if the cell is
+    /// on the grid and not bare bedrock.
+    pub fn soil_at(&self, x: f64, y: f64) -> Option<(usize, crate::soil::SoilProperties)> {
+        let (ix, iy) = self.grid.cell_at(x, y)?;
+        let l = self.grid.top(self.grid.index(ix, iy))?;
+        let m = l.material as usize;
+        Some((m, self.materials[m].material.properties(l.void_ratio)))
+    }
+
+    /// Compacts the cell at world (x, y) under a bearing `pressure` (Pa) of a footprint
+    /// `width` m wide (a track's load), when the scene has compaction.
+    pub fn load_cell(&mut self, x: f64, y: f64, pressure: f64, width: f64) {
+        let Some((models, mats)) = &self.compaction else { return };
+        let Some((ix, iy)) = self.grid.cell_at(x, y) else { return };
+        let i = self.grid.index(ix, iy);
+        if compact_cell(&mut self.grid, i, pressure, width, models, mats) != 0.0 {
+            self.mark_dirty(CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
         }
     }
 

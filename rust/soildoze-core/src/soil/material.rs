@@ -89,6 +89,20 @@ pub struct ErosionSection {
     pub angle_of_repose_deg: f64,
 }
 
+/// Terramechanics of track loads: Bekker pressure-sinkage and Janosi-Hanamoto shear.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerramechanicsSection {
+    /// Sinkage exponent `n`.
+    pub bekker_n: f64,
+    /// Cohesive modulus `k_c`, N/m^(n+1).
+    pub bekker_kc: f64,
+    /// Frictional modulus `k_phi`, N/m^(n+2).
+    pub bekker_kphi: f64,
+    /// Shear deformation modulus `K`, m.
+    pub shear_modulus_k_m: f64,
+}
+
 /// A soil material, as in a file of `envs/soils/`.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -105,6 +119,8 @@ pub struct SoilMaterial {
     pub compaction: CompactionSection,
     /// Erosion model.
     pub erosion: ErosionSection,
+    /// Track-soil interaction.
+    pub terramechanics: TerramechanicsSection,
 }
 
 /// The derived properties of a material at one void ratio.
@@ -316,6 +332,12 @@ impl SoilMaterial {
             c.min_layer_height_m >= 0.0,
             "a height >= 0 m",
         )?;
+
+        let t = &self.terramechanics;
+        check("terramechanics.bekker_n", t.bekker_n, t.bekker_n > 0.0 && t.bekker_n <= 2.0, "an exponent in (0, 2]")?;
+        check("terramechanics.bekker_kc", t.bekker_kc, t.bekker_kc >= 0.0, "a modulus >= 0")?;
+        check("terramechanics.bekker_kphi", t.bekker_kphi, t.bekker_kphi > 0.0, "a modulus > 0")?;
+        check("terramechanics.shear_modulus_k_m", t.shear_modulus_k_m, t.shear_modulus_k_m > 0.0 && t.shear_modulus_k_m < 1.0, "a length in (0, 1) m")?;
 
         let e = &self.erosion;
         check(

@@ -10,7 +10,7 @@ use crate::tool::pile::{section_over, section_shape, Pile};
 use crate::world::SceneMaterial;
 
 /// Where the blade is: its cutting edge's centre, heading and face angle.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct BladePose {
     /// World position of the centre of the cutting edge, m.
     pub edge: [f64; 3],
@@ -116,6 +116,10 @@ pub struct Blade {
     pub slices: Vec<SliceState>,
     /// FEE sampling.
     pub sampling: FeeSampling,
+    /// Largest slope (N s/m per slice) of the move-up/down reactions in the blade's
+    /// vertical speed. Infinite for a kinematic blade; a machine sets it from its mass and
+    /// time step so the explicit coupling stays stable.
+    pub reaction_damping_limit: f64,
     step: u64,
 }
 
@@ -136,7 +140,15 @@ impl Blade {
             last_xy: [0.0; 2],
             diag: SliceDiag::default(),
         };
-        Self { width, height, thickness, slices: vec![state; n], sampling, step: 0 }
+        Self {
+            width,
+            height,
+            thickness,
+            slices: vec![state; n],
+            sampling,
+            reaction_damping_limit: f64::INFINITY,
+            step: 0,
+        }
     }
 
     /// Width of one slice, m.
@@ -280,7 +292,16 @@ impl Blade {
             surcharge,
         };
         let out = fee_at(&input, wedge, &m.heuristics.singular);
-        let (fx, fz) = m.heuristics.slice_force(&out, depth, rho, w_s, layer.void_ratio, v_up);
+        let mut heur = m.heuristics.clone();
+        if self.reaction_damping_limit.is_finite() {
+            // tanh(C1 v) has slope C1 at rest: soften it to the stable limit.
+            let area = depth.max(0.0) / rho.sin().abs().max(1e-3) * w_s;
+            let peak = heur.move_down_pressure.max(heur.move_up_pressure) * area;
+            if peak > 0.0 {
+                heur.tangent_fade = heur.tangent_fade.min(self.reaction_damping_limit / peak);
+            }
+        }
+        let (fx, fz) = heur.slice_force(&out, depth, rho, w_s, layer.void_ratio, v_up);
         slice.force = slice.filter.update(fx, fz);
         let d = depth.max(0.0);
         slice.diag = SliceDiag {

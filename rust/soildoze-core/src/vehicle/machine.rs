@@ -1,0 +1,35 @@
+//! A scene with a machine: the soil world and the compact track loader stepped together.
+
+use crate::error::{SimError, SimResult};
+use crate::scene::Scene;
+use crate::vehicle::ctl::{Ctl, CtlCommand, CtlConfig};
+use crate::world::SoilWorld;
+
+/// The soil world and its machine.
+#[derive(Debug)]
+pub struct MachineWorld {
+    /// The soil.
+    pub soil: SoilWorld,
+    /// The machine.
+    pub ctl: Ctl,
+}
+
+impl MachineWorld {
+    /// Builds a scene that has a `[vehicle]`, with terrain from `seed`.
+    pub fn new(scene: &Scene, seed: u64, base_dir: Option<&std::path::Path>) -> SimResult<Self> {
+        let v = scene.vehicle.as_ref().ok_or_else(|| SimError::Scene {
+            source_name: scene.name.clone(),
+            field: "vehicle".into(),
+            message: "expected a [vehicle] table for a machine scene, got none".into(),
+        })?;
+        let soil = SoilWorld::new(scene, seed, base_dir)?;
+        let cfg = CtlConfig::load(&v.model)?;
+        let ctl = Ctl::new(cfg, &soil, v.start_x_m, v.start_y_m, v.yaw_deg.to_radians(), scene.dt_s);
+        Ok(Self { soil, ctl })
+    }
+
+    /// One physics step under `cmd`.
+    pub fn step(&mut self, cmd: &CtlCommand) {
+        self.ctl.step(&mut self.soil, cmd);
+    }
+}
