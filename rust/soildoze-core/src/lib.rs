@@ -5,6 +5,7 @@
 
 pub mod assets;
 pub mod error;
+pub mod particles;
 pub mod rig;
 pub mod rng;
 pub mod scene;

@@ -49,6 +49,8 @@ pub struct RigSeries {
     pub pile_solid: Vec<f64>,
     /// Solids carved this step, m^3.
     pub carved: Vec<f64>,
+    /// Particles alive (0 without particles).
+    pub particles: Vec<f64>,
 }
 
 /// The blade rig over a soil world.
@@ -152,6 +154,7 @@ impl BladeRig {
             s.singular.push(slices.iter().any(|k| k.diag.singular));
             s.pile_solid.push(self.world.pile.total());
             s.carved.push(report.carved);
+            s.particles.push(self.world.particles.as_ref().map_or(0, |p| p.len()) as f64);
         }
         self.world.release_pile(&pose);
         let after = self.world.ledger();

@@ -204,6 +204,9 @@ pub struct Scene {
     /// Compaction, on when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub compaction: Option<CompactionConfig>,
+    /// Soil particles, on when present: carved soil becomes particles instead of the pile.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particles: Option<crate::particles::ParticlesConfig>,
 }
 
 /// An override's value, as Python or a command line gives it.
@@ -426,6 +429,9 @@ impl Scene {
                 ));
             }
         }
+        if let Some(p) = &self.particles {
+            p.validate().map_err(|(field, message)| err(&field, message))?;
+        }
         Ok(())
     }
 
@@ -517,7 +523,7 @@ fn apply_override(table: &mut toml::Table, key: &str, value: &OverrideValue) -> 
 }
 
 fn is_switchable(key: &str) -> bool {
-    matches!(key, "erosion" | "compaction")
+    matches!(key, "erosion" | "compaction" | "particles")
 }
 
 /// The optional keys a scene may leave out, by table: found by overrides even when absent.
@@ -530,6 +536,7 @@ const OPTIONAL_KEYS: &[(&str, &str)] = &[
     ("fee", "tangent_fade_s_per_m"),
     ("", "erosion"),
     ("", "compaction"),
+    ("", "particles"),
 ];
 
 fn find_leaf(table: &toml::Table, key: &str, prefix: &mut Vec<String>, found: &mut Vec<Vec<String>>) {

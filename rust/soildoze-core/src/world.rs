@@ -4,6 +4,7 @@
 //! stepped.
 
 use crate::error::SimResult;
+use crate::particles::Particles;
 use crate::rng::Rng;
 use crate::scene::Scene;
 use crate::soil::fee::FeeHeuristics;
@@ -126,6 +127,8 @@ pub struct SoilWorld {
     compaction: Option<(Vec<CompactionModel>, Vec<SoilMaterial>)>,
     dirty: CellRect,
     prev_pose: Option<BladePose>,
+    /// Soil particles, when the scene has them.
+    pub particles: Option<Particles>,
 }
 
 /// What one step did.
@@ -215,7 +218,10 @@ impl SoilWorld {
             let mats: Vec<SoilMaterial> = materials.iter().map(|m| m.material.clone()).collect();
             (mats.iter().map(CompactionModel::from_material).collect(), mats)
         });
+        let particles =
+            scene.particles.as_ref().map(|c| Particles::new(c, &materials, b.slices, rng.fork(4)));
         Ok(Self {
+            particles,
             scene: scene.clone(),
             pile: Pile::new(b.slices, materials.len()),
             materials,
@@ -244,18 +250,35 @@ impl SoilWorld {
         Ledger {
             grid: self.grid.solid_volume(),
             pile: self.pile.total(),
-            particles: 0.0,
-            spilled: self.spilled,
+            particles: self.particles.as_ref().map_or(0.0, Particles::solid_total),
+            spilled: self.spilled + self.particles.as_ref().map_or(0.0, Particles::spilled),
         }
     }
 
     /// One physics step of the blade at `pose` moving at `velocity` (world, m/s).
     pub fn step(&mut self, pose: BladePose, velocity: [f64; 3]) -> StepReport {
-        let wrench = self.blade.soil_forces(&pose, velocity, &self.grid, &self.materials, &self.pile);
+        if let Some(particles) = &mut self.particles {
+            particles.update_surcharge(&self.blade.particle_box(&pose));
+        }
+        let wrench = self.blade.soil_forces(
+            &pose,
+            velocity,
+            &self.grid,
+            &self.materials,
+            &self.pile,
+            self.particles.as_ref(),
+        );
         let prev = self.prev_pose.unwrap_or(pose);
         let f = pose.forward();
         let travel = ((pose.edge[0] - prev.edge[0]) * f[0] + (pose.edge[1] - prev.edge[1]) * f[1]).max(0.0);
         let carved = self.carve(&pose, travel);
+        if let Some(particles) = &mut self.particles {
+            let (from, to) = (self.blade.particle_box(&prev), self.blade.particle_box(&pose));
+            let depths: Vec<f64> = self.blade.slices.iter().map(|s| s.diag.depth).collect();
+            particles.spawn(&to, &depths);
+            let changed = particles.step(&mut self.grid, Some(&from), Some(&to), self.scene.dt_s);
+            self.dirty = self.dirty.union(&changed);
+        }
         self.move_pile(&pose, travel, velocity);
         if let Some((erosion, params, tans, loose)) = &mut self.erosion {
             let region = self.dirty.grown(1, self.grid.nx(), self.grid.ny());
@@ -326,8 +349,12 @@ impl SoilWorld {
         let mut carved = 0.0;
         for (i, k) in cells {
             if self.grid.height(i) > z {
-                let pile = &mut self.pile;
-                carved += self.grid.cut_to(i, z, |m, s, _| pile.add(k, m as usize, s));
+                carved += if let Some(particles) = &mut self.particles {
+                    self.grid.cut_to(i, z, |m, s, _| particles.add_carved(k, m as usize, s))
+                } else {
+                    let pile = &mut self.pile;
+                    self.grid.cut_to(i, z, |m, s, _| pile.add(k, m as usize, s))
+                };
                 let (ix, iy) = (i % self.grid.nx(), i / self.grid.nx());
                 self.dirty = self.dirty.union(&CellRect { ix0: ix, ix1: ix + 1, iy0: iy, iy1: iy + 1 });
             }

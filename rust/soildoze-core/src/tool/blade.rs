@@ -3,6 +3,7 @@
 //! (alpha, rho, d), the surcharge `Q` taken from the pile, the FEE evaluated with the
 //! material's heuristics and filtered; the slices sum to one wrench.
 
+use crate::particles::Particles;
 use crate::soil::fee::{failure_wedge, fee_at, smooth_tool_friction, FeeInput, ForceFilter};
 use crate::terrain::grid::Grid;
 use crate::terrain::profile::{fit_line, ProfileSampling};
@@ -167,7 +168,9 @@ impl Blade {
     }
 
     /// The soil's forces for the blade at `pose` moving at `velocity` (world, m/s), from
-    /// the grid ahead, the pile's surcharge and the materials.
+    /// the grid ahead, the surcharge of the pile (or of the particles, when there are
+    /// particles) and the materials.
+    #[allow(clippy::too_many_arguments)]
     pub fn soil_forces(
         &mut self,
         pose: &BladePose,
@@ -175,6 +178,7 @@ impl Blade {
         grid: &Grid,
         materials: &[SceneMaterial],
         pile: &Pile,
+        particles: Option<&Particles>,
     ) -> BladeWrench {
         let f = pose.forward();
         let lat = pose.lateral();
@@ -193,7 +197,18 @@ impl Blade {
                 Some(last) => step - last >= self.sampling.steps && moved >= self.sampling.min_distance,
             };
             if due {
-                self.update_slice(k, xy, pose, v_along_face, velocity[2], grid, materials, pile, w_s, step);
+                self.update_slice(
+                    k,
+                    xy,
+                    pose,
+                    v_along_face,
+                    velocity[2],
+                    grid,
+                    materials,
+                    (pile, particles),
+                    w_s,
+                    step,
+                );
             }
             let [fx, fz] = self.slices[k].force;
             let force = [fx * f[0], fx * f[1], fz];
@@ -223,7 +238,7 @@ impl Blade {
         v_up: f64,
         grid: &Grid,
         materials: &[SceneMaterial],
-        pile: &Pile,
+        (pile, particles): (&Pile, Option<&Particles>),
         w_s: f64,
         step: u64,
     ) {
@@ -267,7 +282,12 @@ impl Blade {
         let wedge = failure_wedge(rho, alpha, phi, delta);
         // Q: the pile's weight over the wedge's top, L1 = d (cot rho + cot beta).
         let l1 = wedge.map_or(0.0, |w| depth.max(0.0) * (1.0 / rho.tan() + 1.0 / w.beta.tan()));
-        let surcharge = m.heuristics.surcharge_factor * pile_surcharge(pile, k, materials, w_s, l1);
+        let q = match particles {
+            // With particles: the weight of the particles over the wedge's top.
+            Some(particles) => particles.surcharge(k, l1),
+            None => pile_surcharge(pile, k, materials, w_s, l1),
+        };
+        let surcharge = m.heuristics.surcharge_factor * q;
         let input = FeeInput {
             depth,
             blade_angle: rho,
