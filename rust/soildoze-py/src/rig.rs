@@ -131,6 +131,7 @@ impl PyBladeRig {
                 ("beta", s.beta),
                 ("pile_solid_m3", s.pile_solid),
                 ("carved_solid_m3", s.carved),
+                ("particles", s.particles),
             ],
         )?;
         d.set_item("singular", PyArray1::from_vec(py, singular))?;

@@ -317,6 +317,8 @@ pub struct Particles {
     spilled: f64,
     hash: SpatialHash,
     pairs: Vec<(u32, u32)>,
+    /// Per pair, the first particle's share of a push (the mass scaling by height).
+    shares: Vec<f64>,
     rng: Rng,
     /// Per slice, the weight in front of it binned by distance ahead of the edge.
     q_bins: Vec<f64>,
@@ -377,6 +379,7 @@ impl Particles {
             spilled: 0.0,
             hash: SpatialHash::new(),
             pairs: Vec::new(),
+            shares: Vec::new(),
             rng,
             q_bins: vec![0.0; slices * Q_BINS],
             q_bin: 1.0,
@@ -581,6 +584,12 @@ impl Particles {
         self.hash.build(&self.pos, cell);
         self.pairs.clear();
         self.hash.pairs(&self.pos, cell, &mut self.pairs);
+        let d0 = 2.0 * r;
+        self.shares.clear();
+        for &(a, b) in &self.pairs {
+            let dz = self.prev[a as usize][2] - self.prev[b as usize][2];
+            self.shares.push(1.0 / (1.0 + (-STACK_SCALE * dz / d0).exp()));
+        }
         self.ground.clear();
         for p in &self.pos {
             let (z, gx, gy) = ground_plane(grid, p[0], p[1]);
@@ -641,7 +650,7 @@ impl Particles {
         let h2 = h * h;
         let sep = self.config.max_separation_speed_m_s * h;
         let gap = d0 * self.config.cohesion_range;
-        for &(a, b) in &self.pairs {
+        for (q, &(a, b)) in self.pairs.iter().enumerate() {
             let (i, j) = (a as usize, b as usize);
             // The stabilising pass works on the start positions: it removes the overlaps
             // the step began with (moving the prediction alike), not the ones gravity's
@@ -664,8 +673,7 @@ impl Particles {
                 // Shares by height (Macklin et al. 2014's mass scaling for stacks): the
                 // lower particle counts as the heavier, so a pile's weight reaches the
                 // ground in a few passes instead of creeping down one layer per pass.
-                let dz = self.prev[i][2] - self.prev[j][2];
-                let si = 1.0 / (1.0 + (-STACK_SCALE * dz / d0).exp());
+                let si = self.shares[q];
                 let sj = 1.0 - si;
                 let mut ci = [si * pen * nrm[0], si * pen * nrm[1], si * pen * nrm[2]];
                 let mut cj = [sj * pen * nrm[0], sj * pen * nrm[1], sj * pen * nrm[2]];

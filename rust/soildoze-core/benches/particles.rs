@@ -1,0 +1,48 @@
+//! Cost of the particles: a 2 m blade pushing a pile of about 5,000 particles, per 1/60 s
+//! physics step on one core, beside the particle-free blade step of the same scene.
+//!
+//! `cargo bench -p soildoze-core --bench particles`.
+use std::time::Instant;
+
+use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::tool::blade::BladePose;
+use soildoze_core::world::SoilWorld;
+
+/// Steps the blade at 0.5 m/s, 0.15 m deep, from x = 1 m; returns the mean time of the
+/// steps after `warm` (us) and the mean particle count over them.
+fn run(scene: &Scene, warm: usize, measured: usize) -> (f64, f64) {
+    let mut w = SoilWorld::new(scene, 1, None).unwrap();
+    let dt = scene.dt_s;
+    let ground = w.grid.sample(1.2, 0.0);
+    let mut pose = BladePose { edge: [1.0, 0.0, ground - 0.15], yaw: 0.0, angle: 80f64.to_radians() };
+    let v = [0.5, 0.0, 0.0];
+    for _ in 0..warm {
+        pose.edge[0] += v[0] * dt;
+        w.step(pose, v);
+    }
+    let mut count = 0.0;
+    let t0 = Instant::now();
+    for _ in 0..measured {
+        pose.edge[0] += v[0] * dt;
+        w.step(pose, v);
+        count += w.particles.as_ref().map_or(0, |p| p.len()) as f64;
+    }
+    (t0.elapsed().as_secs_f64() * 1e6 / measured as f64, count / measured as f64)
+}
+
+fn main() {
+    let plain = Scene::load("blade_default", &[]).unwrap();
+    // Merging off so that the pile in front of the blade keeps growing: the figure is the
+    // cost of pushing the particles, not of merging them away.
+    let parts =
+        Scene::load("blade_particles", &[("particles.merge".into(), OverrideValue::Bool(false))]).unwrap();
+    let (t_plain, _) = run(&plain, 300, 300);
+    println!("blade step without particles: {t_plain:.1} us per 1/60 s step");
+    // 0.15 m x 2 m at 0.5 m/s carves about 1,300 particles a second (r = 25 mm, the
+    // loose soil bulks): over steps 150 to 270 there are about 5,000 on average.
+    let (t_parts, n) = run(&parts, 150, 120);
+    println!(
+        "blade step pushing {n:.0} particles: {t_parts:.1} us per 1/60 s step ({:.1} us for the particles)",
+        t_parts - t_plain
+    );
+}
