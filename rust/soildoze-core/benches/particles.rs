@@ -34,15 +34,25 @@ fn main() {
     let plain = Scene::load("blade_default", &[]).unwrap();
     // Merging off so that the pile in front of the blade keeps growing: the figure is the
     // cost of pushing the particles, not of merging them away.
-    let parts =
-        Scene::load("blade_particles", &[("particles.merge".into(), OverrideValue::Bool(false))]).unwrap();
+    let with = |subs: i64, iters: i64| {
+        let ov = [
+            ("particles.merge".into(), OverrideValue::Bool(false)),
+            ("particles.substeps".into(), OverrideValue::Int(subs)),
+            ("particles.iterations".into(), OverrideValue::Int(iters)),
+        ];
+        Scene::load("blade_particles", &ov).unwrap()
+    };
     let (t_plain, _) = run(&plain, 300, 300);
     println!("blade step without particles: {t_plain:.1} us per 1/60 s step");
     // 0.15 m x 2 m at 0.5 m/s carves about 1,300 particles a second (r = 25 mm, the
     // loose soil bulks): over steps 150 to 270 there are about 5,000 on average.
-    let (t_parts, n) = run(&parts, 150, 120);
-    println!(
-        "blade step pushing {n:.0} particles: {t_parts:.1} us per 1/60 s step ({:.1} us for the particles)",
-        t_parts - t_plain
-    );
+    for (subs, iters) in [(2, 2), (1, 2), (1, 1)] {
+        let (t_parts, n) = run(&with(subs, iters), 150, 120);
+        println!(
+            "blade step pushing {n:.0} particles ({subs} substeps x {iters} passes): {t_parts:.1} us per \
+             1/60 s step ({:.1} us for the particles, {:.2} us per particle)",
+            t_parts - t_plain,
+            (t_parts - t_plain) / n
+        );
+    }
 }
