@@ -253,9 +253,13 @@ fn solve_beta(t: &Trig) -> Option<(f64, f64, f64)> {
         }
     }
     if converged {
-        let sb = 1.0 / (1.0 + u * u).sqrt();
-        let beta = FRAC_PI_2 - u.atan(); // acot(u) in (0, pi)
-        return Some((beta.clamp(BOUNDARY_MARGIN, hi - BOUNDARY_MARGIN), sb, u * sb));
+        let beta = FRAC_PI_2 - u.atan(); // acot(u) in (0, pi); u = +inf gives 0
+        if beta > BOUNDARY_MARGIN && beta < hi - BOUNDARY_MARGIN {
+            let sb = 1.0 / (1.0 + u * u).sqrt();
+            return Some((beta, sb, u * sb));
+        }
+        // A root at (or past, by round-off) an end of the interval: the boundary minimum.
+        return Some(at_beta(beta.clamp(BOUNDARY_MARGIN, hi - BOUNDARY_MARGIN)));
     }
     // Fallback: bisection on h in beta (slow, robust).
     let h = |beta: f64| {

@@ -267,3 +267,12 @@ fn force_filter_is_first_order() {
     f.reset();
     assert_eq!(f.update(1.0, 1.0), [1.0, 1.0]);
 }
+
+#[test]
+fn root_at_the_interval_end_gives_finite_factors() {
+    // Found by the property test: delta below -phi (clamped to it) puts the root of the
+    // stationarity quadratic at u = +inf, i.e. beta = 0.
+    let w = failure_wedge(0.8594376095872386, 0.2548150150071317, 0.34984728112134394, -0.435753773918854)
+        .unwrap();
+    assert!([w.beta, w.n_gamma, w.n_c, w.n_q, w.n_ca].iter().all(|v| v.is_finite()), "{w:?}");
+}
