@@ -8,8 +8,13 @@ default, it runs the blade rig and reports:
 * ``ref_err``: in ``blade_default`` (procedural layered ground, erosion, compaction, pile),
   the relative error of the mean horizontal force over the run against the finest setting of
   that knob;
+* ``terrain_rms_m``: the RMS difference of the final height grid against the finest setting
+  (where the grids match, i.e. not across cell sizes);
 * ``ledger``: the largest relative change of the soil ledger over both runs;
 * ``cost``: wall time of the ``blade_default`` run per simulated second, microseconds.
+
+The particle knobs (``particles.radius_m``, ``particles.substeps``) are measured in
+``blade_particles`` instead of ``blade_default`` and have no ``fee_err``.
 
 It prints a Markdown table and saves ``fidelity.md`` and a PNG plot of error against cost
 into ``--out`` (default ``out/fidelity``).
@@ -31,12 +36,17 @@ KNOBS: dict[str, list[Any]] = {
     "cell_size_m": [0.2, 0.1, 0.05, 0.025],
     "dt_s": [1 / 30, 1 / 60, 1 / 120, 1 / 240],
     "slices": [1, 2, 5, 10, 20],
+    "particles.radius_m": [0.05, 0.035, 0.025],
+    "particles.substeps": [1, 2, 4],
 }
 QUICK_KNOBS: dict[str, list[Any]] = {
     "cell_size_m": [0.2, 0.1],
     "dt_s": [1 / 30, 1 / 60],
     "slices": [2, 10],
+    "particles.substeps": [1, 2],
 }
+# Particle knobs are measured in the particle scene; the others in the default one.
+PARTICLE_SCENE, DEFAULT_SCENE = "blade_particles", "blade_default"
 DEPTH_M, SPEED_M_S = 0.1, 0.5
 
 
@@ -50,7 +60,9 @@ class Row:
     mean_fx: float
     ledger: float
     cost_us: float
+    heights: Any = None
     ref_err: float = float("nan")
+    terrain_err: float = float("nan")
 
 
 def _ledger_error(run: dict[str, Any]) -> float:
@@ -59,19 +71,24 @@ def _ledger_error(run: dict[str, Any]) -> float:
 
 
 def measure(knob: str, value: Any, duration_s: float) -> Row:
-    """Runs both scenes with one knob set and returns its figures."""
+    """Runs the scenes with one knob set and returns its figures."""
     kwargs = {knob: value}
-    fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **kwargs)
-    run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
-    first = (run["x"] - run["x"][0]) <= 0.5
-    analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
-    fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
-    rig = soildoze.BladeRig("blade_default", seed=0, **kwargs)
+    particle_knob = knob.startswith("particles.")
+    fee_err, ledgers = float("nan"), []
+    if not particle_knob:
+        fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **kwargs)
+        run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
+        first = (run["x"] - run["x"][0]) <= 0.5
+        analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
+        fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
+        ledgers.append(_ledger_error(run))
+    rig = soildoze.BladeRig(PARTICLE_SCENE if particle_knob else DEFAULT_SCENE, seed=0, **kwargs)
     start = time.perf_counter()
     full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
     wall = time.perf_counter() - start
-    return Row(knob, value, fee_err, float(full["fx"].mean()),
-               max(_ledger_error(run), _ledger_error(full)), wall / duration_s * 1e6)
+    ledgers.append(_ledger_error(full))
+    return Row(knob, value, fee_err, float(full["fx"].mean()), max(ledgers),
+               wall / duration_s * 1e6, heights=rig.heights)
 
 
 def study(knobs: dict[str, list[Any]], duration_s: float) -> list[Row]:
@@ -82,6 +99,9 @@ def study(knobs: dict[str, list[Any]], duration_s: float) -> list[Row]:
         finest = measured[-1]  # values are listed coarse to fine
         for r in measured:
             r.ref_err = abs(r.mean_fx / finest.mean_fx - 1.0)
+            # Final terrain: RMS height difference, where the grids match (not cell size).
+            if r.heights.shape == finest.heights.shape:
+                r.terrain_err = float(np.sqrt(np.mean((r.heights - finest.heights) ** 2)))
         rows.extend(measured)
     return rows
 
@@ -94,11 +114,13 @@ def _fmt(knob: str, value: Any) -> str:
 
 def table(rows: list[Row]) -> str:
     """The Markdown table of the study."""
-    lines = ["| knob | value | fee_err | ref_err | ledger | cost (us per sim. s) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| knob | value | fee_err | ref_err | terrain_rms_m | ledger | cost (us per sim. s) |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r.knob} | {_fmt(r.knob, r.value)} | {r.fee_err:.2e} | {r.ref_err:.2e} | "
-                     f"{r.ledger:.1e} | {r.cost_us:,.0f} |")
+        fee = "n/a" if np.isnan(r.fee_err) else f"{r.fee_err:.2e}"
+        terrain = "n/a" if np.isnan(r.terrain_err) else f"{r.terrain_err:.1e}"
+        lines.append(f"| {r.knob} | {_fmt(r.knob, r.value)} | {fee} | {r.ref_err:.2e} | "
+                     f"{terrain} | {r.ledger:.1e} | {r.cost_us:,.0f} |")
     return "\n".join(lines)
 
 
@@ -121,7 +143,7 @@ def plot(rows: list[Row], path: pathlib.Path) -> None:
                         fontsize=8)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("cost, us of wall time per simulated second (blade_default)")
+    ax.set_xlabel("cost, us of wall time per simulated second")
     ax.set_ylabel("force error against the knob's finest setting")
     ax.set_title("SoilDoze blade rig: error against run time")
     ax.grid(True, which="both", alpha=0.3)
@@ -138,7 +160,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/fidelity"))
     args = parser.parse_args(argv)
     knobs = QUICK_KNOBS if args.quick else KNOBS
-    rows = study(knobs, duration_s=1.0 if args.quick else 4.0)
+    rows = study(knobs, duration_s=0.5 if args.quick else 4.0)
     text = table(rows)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
