@@ -16,7 +16,7 @@ fn main() {
             _ => CtlCommand { tracks: [0.3, 0.3], lift: 0.0, pitch: 0.0 },
         };
         m.step(&cmd);
-        if i % 15 == 0 || (mode == "rest" && i < 40) {
+        if i % 15 == 0 || i < 30 {
             let s = &m.ctl.state;
             println!(
                 "t {t:5.2} x {:6.3} z {:6.3} cp {:6.3} v {:5.2} lift {:6.3} pitch {:6.3} slip {:5.2} sink {:6.4} edge_z {:6.3} fx {:8.0} fz {:8.0} E {:10.0} drift {:.2e}",

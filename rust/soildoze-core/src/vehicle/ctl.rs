@@ -394,6 +394,7 @@ impl Ctl {
         let f = pose.forward();
         let v_fwd = v.x * f[0] + v.y * f[1];
         let magnitude = v3(w.force).length();
+        if std::env::var("NOBLADE").is_ok() { w.force = [0.0; 3]; w.torque = [0.0; 3]; }
         if magnitude > 0.0 {
             let k = (0.5 * self.mass() / dt * v_fwd / magnitude).clamp(-1.0, 1.0);
             w.force = w.force.map(|c| c * k);
