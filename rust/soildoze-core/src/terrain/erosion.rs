@@ -166,6 +166,8 @@ impl Erosion {
         rate: f64,
     ) -> CellRect {
         let nx = self.nx;
+        let gentlest = repose_tan.iter().copied().fold(f64::INFINITY, f64::min);
+        let min_rise = grid.cell_size() * (gentlest + EXCESS_TOLERANCE);
 
         // 1. Unscaled flows across every edge inside the block, from the heights as they are.
         for (ix, iy) in cells(*a) {
@@ -177,7 +179,7 @@ impl Erosion {
                 let q = if self.held[i] || self.held[i + 1] {
                     0.0
                 } else {
-                    pair_flow(grid, i, i + 1, repose_tan, loose, rate)
+                    pair_flow(grid, i, i + 1, repose_tan, loose, rate, min_rise)
                 };
                 self.flow_x[i] = q;
                 self.add_out(i, i + 1, q);
@@ -186,7 +188,7 @@ impl Erosion {
                 let q = if self.held[i] || self.held[i + nx] {
                     0.0
                 } else {
-                    pair_flow(grid, i, i + nx, repose_tan, loose, rate)
+                    pair_flow(grid, i, i + nx, repose_tan, loose, rate, min_rise)
                 };
                 self.flow_y[i] = q;
                 self.add_out(i, i + nx, q);
@@ -319,8 +321,21 @@ fn cells(a: CellRect) -> impl Iterator<Item = (usize, usize)> {
 }
 
 /// Unscaled thickness (donor's, m) moving from `i` to `j` (negative: from `j` to `i`).
-fn pair_flow(grid: &Grid, i: usize, j: usize, repose_tan: &[f64], loose: &[f64], rate: f64) -> f64 {
+fn pair_flow(
+    grid: &Grid,
+    i: usize,
+    j: usize,
+    repose_tan: &[f64],
+    loose: &[f64],
+    rate: f64,
+    min_rise: f64,
+) -> f64 {
     let d = grid.height(i) - grid.height(j);
+    // Most pairs are gentler than any material's repose: decide from the heights alone,
+    // before reading the donor's column.
+    if d.abs() <= min_rise {
+        return 0.0;
+    }
     let (donor, diff, sign) = if d > 0.0 { (i, d, 1.0) } else { (j, -d, -1.0) };
     // Bare bedrock does not erode.
     let Some(top) = grid.top(donor) else { return 0.0 };

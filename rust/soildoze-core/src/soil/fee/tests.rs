@@ -37,6 +37,20 @@ fn reference_beta(rho: f64, alpha: f64, phi: f64, delta: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// The minimiser of a unimodal `f` on `[a, b]` by golden-section search (200 steps).
+fn golden_min(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..200 {
+        let (x1, x2) = (b - r * (b - a), a + r * (b - a));
+        if f(x1) < f(x2) {
+            b = x2;
+        } else {
+            a = x1;
+        }
+    }
+    0.5 * (a + b)
+}
+
 #[test]
 fn smooth_vertical_blade_in_flat_sand_fails_at_miedema_angle() {
     // Miedema (2019) 2.10: delta = 0, rho = 90 deg, alpha = 0, c = 0 gives beta = pi/4 - phi/2.
@@ -97,17 +111,8 @@ fn flat_terrain_reduces_to_mckyes() {
         // Golden-section search on McKyes' N_gamma: accurate to ~1e-8 (N_gamma is flat at
         // its minimum), an independent check of the closed form.
         let f = |b: f64| mckyes(b, rho, phi, delta).0;
-        let (mut a, mut b) = (1e-6, PI - (delta + rho + phi) - 1e-6);
-        let r = (5f64.sqrt() - 1.0) / 2.0;
-        for _ in 0..200 {
-            let (x1, x2) = (b - r * (b - a), a + r * (b - a));
-            if f(x1) < f(x2) {
-                b = x2;
-            } else {
-                a = x1;
-            }
-        }
-        assert!((w.beta - 0.5 * (a + b)).abs() < 1e-6, "rho={rho_deg}: {} vs {}", w.beta, 0.5 * (a + b));
+        let found = golden_min(f, 1e-6, PI - (delta + rho + phi) - 1e-6);
+        assert!((w.beta - found).abs() < 1e-6, "rho={rho_deg}: {} vs {found}", w.beta);
         assert!(w.n_gamma <= f(w.beta + 1e-4) && w.n_gamma <= f(w.beta - 1e-4));
     }
 }
@@ -120,18 +125,8 @@ fn cohesion_factor_is_least_at_miedemas_cohesive_angle() {
     for (rho_deg, phi_deg, delta_deg) in [(90.0, 0.0, 0.0), (60.0, 20.0, 10.0), (80.0, 30.0, 15.0)] {
         let (rho, phi, delta) = (rho_deg * DEG, phi_deg * DEG, delta_deg * DEG);
         let f = |b: f64| factors(b, rho, 0.0, phi, delta).n_c;
-        let (mut a, mut b) = (1e-6, PI - (delta + rho + phi) - 1e-6);
-        let r = (5f64.sqrt() - 1.0) / 2.0;
-        for _ in 0..200 {
-            let (x1, x2) = (b - r * (b - a), a + r * (b - a));
-            if f(x1) < f(x2) {
-                b = x2;
-            } else {
-                a = x1;
-            }
-        }
         let expected = PI / 2.0 - (rho + delta + phi) / 2.0;
-        assert!((0.5 * (a + b) - expected).abs() < 1e-6);
+        assert!((golden_min(f, 1e-6, PI - (delta + rho + phi) - 1e-6) - expected).abs() < 1e-6);
     }
 }
 
