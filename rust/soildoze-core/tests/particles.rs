@@ -1,11 +1,12 @@
 //! Soil particles: stability, rest, angle of repose, the ledger over long blade runs,
 //! determinism and the particle-free scenes.
+mod common;
+
 use soildoze_core::particles::{Particles, ParticlesConfig};
 use soildoze_core::rig::{BladeRig, RigCommand};
 use soildoze_core::rng::Rng;
 use soildoze_core::scene::{OverrideValue, Scene};
 use soildoze_core::terrain::grid::{Grid, Layer};
-use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::{SceneMaterial, SoilWorld};
 
 /// The scene's materials (sand over loam) with their constants.
@@ -171,26 +172,10 @@ fn ledger_holds_over_a_long_random_blade_run_with_particles() {
     let scene = Scene::load("blade_particles", &[]).unwrap();
     let mut world = SoilWorld::new(&scene, 7, None).unwrap();
     let start = world.ledger().total();
-    let mut rng = Rng::new(42);
-    let dt = scene.dt_s;
-    let mut pose = BladePose { edge: [1.0, 0.0, -0.1], yaw: 0.0, angle: 80f64.to_radians() };
-    let mut vel = [0.5, 0.0, 0.0];
+    let mut driver = common::RandomBlade::new(42, scene.dt_s);
     let mut most = 0;
     for step in 0..3000 {
-        if step % 50 == 0 {
-            let speed = rng.uniform(-0.4, 1.2);
-            pose.yaw += rng.uniform(-0.3, 0.3);
-            let vz = rng.uniform(-0.3, 0.3);
-            let f = pose.forward();
-            vel = [speed * f[0], speed * f[1], vz];
-            pose.angle = rng.uniform(50f64, 110.0).to_radians();
-        }
-        for (p, v) in pose.edge.iter_mut().zip(vel) {
-            *p += v * dt;
-        }
-        pose.edge[0] = pose.edge[0].clamp(0.2, 7.8);
-        pose.edge[1] = pose.edge[1].clamp(-1.3, 1.3);
-        pose.edge[2] = pose.edge[2].clamp(-0.4, 0.2);
+        let (pose, vel) = driver.next();
         let r = world.step(pose, vel);
         assert!(r.wrench.force.iter().chain(&r.wrench.torque).all(|v| v.is_finite()), "step {step}");
         let parts = world.particles.as_ref().unwrap();

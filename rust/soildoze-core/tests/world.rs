@@ -1,10 +1,10 @@
 //! The soil world over whole runs: the soil ledger under random blade motion, stability
 //! on stiff and extreme cases, determinism, and scene overrides.
+mod common;
+
 use soildoze_core::assets;
 use soildoze_core::rig::{BladeRig, RigCommand};
-use soildoze_core::rng::Rng;
 use soildoze_core::scene::{OverrideValue, Scene};
-use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 
 fn ov(k: &str, v: OverrideValue) -> (String, OverrideValue) {
@@ -28,27 +28,9 @@ fn ledger_holds_over_thousands_of_random_blade_motions() {
         let scene = Scene::load(scene_name, &[]).unwrap();
         let mut world = SoilWorld::new(&scene, 7, None).unwrap();
         let start = world.ledger().total();
-        let mut rng = Rng::new(42);
-        let dt = scene.dt_s;
-        let mut pose = BladePose { edge: [1.0, 0.0, -0.1], yaw: 0.0, angle: 80f64.to_radians() };
-        let mut vel = [0.5, 0.0, 0.0];
+        let mut driver = common::RandomBlade::new(42, scene.dt_s);
         for step in 0..4000 {
-            if step % 50 == 0 {
-                // New random command: speed forward or back, turn, depth, face angle.
-                let speed = rng.uniform(-0.4, 1.2);
-                pose.yaw += rng.uniform(-0.3, 0.3);
-                let vz = rng.uniform(-0.3, 0.3);
-                let f = pose.forward();
-                vel = [speed * f[0], speed * f[1], vz];
-                pose.angle = rng.uniform(50f64, 110.0).to_radians();
-            }
-            for (p, v) in pose.edge.iter_mut().zip(vel) {
-                *p += v * dt;
-            }
-            // Keep the blade over the grid and between 0.4 m below and 0.2 m above ground.
-            pose.edge[0] = pose.edge[0].clamp(0.2, 7.8);
-            pose.edge[1] = pose.edge[1].clamp(-1.3, 1.3);
-            pose.edge[2] = pose.edge[2].clamp(-0.4, 0.2);
+            let (pose, vel) = driver.next();
             let r = world.step(pose, vel);
             assert!(r.wrench.force.iter().chain(&r.wrench.torque).all(|v| v.is_finite()), "step {step}");
             if step % 500 == 0 {
@@ -56,7 +38,7 @@ fn ledger_holds_over_thousands_of_random_blade_motions() {
                 assert!(((now - start) / start).abs() < 1e-9, "{scene_name} step {step}: {start} -> {now}");
             }
         }
-        world.release_pile(&pose);
+        world.release_pile(&driver.pose);
         let end = world.ledger();
         assert!(((end.total() - start) / start).abs() < 1e-9, "{scene_name}: {start} -> {end:?}");
         assert_eq!(end.pile, 0.0);
