@@ -6,6 +6,7 @@
 pub mod assets;
 pub mod error;
 pub mod particles;
+pub mod render;
 pub mod rig;
 pub mod rng;
 pub mod scene;
