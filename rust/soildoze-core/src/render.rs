@@ -439,47 +439,40 @@ fn ramp(stops: &[[f64; 3]], t: f64) -> [f64; 3] {
     lerp3(stops[k], stops[k + 1], s - k as f64)
 }
 
-const ON_GRADE: [f64; 3] = [150.0, 165.0, 140.0];
 // From just outside the on-grade band to saturation: a visible step off neutral, then
 // darker and more saturated with depth of cut (or fill).
 const CUT: [[f64; 3]; 3] = [[210.0, 175.0, 120.0], [185.0, 105.0, 50.0], [175.0, 35.0, 30.0]];
 const FILL: [[f64; 3]; 3] = [[160.0, 195.0, 220.0], [75.0, 135.0, 205.0], [30.0, 50.0, 160.0]];
 const HYPSO: [[f64; 3]; 4] =
     [[95.0, 85.0, 60.0], [140.0, 125.0, 80.0], [185.0, 160.0, 110.0], [225.0, 210.0, 170.0]];
-const BEDROCK: [f64; 3] = [80.0, 80.0, 86.0];
+const BEDROCK_U16: [u16; 3] = [80, 80, 86];
+const ON_GRADE_U16: [u16; 3] = [150, 165, 140];
 const PARTICLE_LOW: [f64; 3] = [235.0, 140.0, 40.0];
 const PARTICLE_HIGH: [f64; 3] = [255.0, 240.0, 150.0];
 
-/// Cut/fill colour of `d = surface - target`.
-#[inline]
-fn cut_fill(d: f64, band: f64, inv_scale: f64) -> [f64; 3] {
-    if d.abs() <= band {
-        ON_GRADE
-    } else if d > 0.0 {
-        ramp(&CUT, (d - band) * inv_scale)
-    } else {
-        ramp(&FILL, (-d - band) * inv_scale)
-    }
-}
-
 #[inline]
 fn to_u8(v: f64) -> u8 {
-    v.round().clamp(0.0, 255.0) as u8
+    // Round half up without a libm call (`round` was an eighth of a frame); NaN gives 0.
+    (v.clamp(0.0, 255.0) + 0.5) as u8
 }
 
 /// The hypsometric range: the style's, or the heights of the cells in view widened to at
 /// least 0.2 m (so that a flat field is mid-ramp, not noise stretched over the whole ramp).
+/// The scan strides so that it reads at most about 16,000 cells: a range needs no more.
 fn height_range(grid: &Grid, view: &View, style: &Style) -> [f64; 2] {
     if let Some(r) = style.height_range_m {
         return r;
     }
     let r = grid.rect_of(view.x0, view.x1, view.y0, view.y1);
+    let cells = (r.ix1.saturating_sub(r.ix0)) * (r.iy1.saturating_sub(r.iy0));
+    let stride = ((cells as f64 / 16384.0).sqrt().ceil() as usize).max(1);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     let s = grid.surface();
-    for iy in r.iy0..r.iy1 {
-        for &h in &s[grid.index(r.ix0, iy)..grid.index(r.ix1, iy)] {
-            lo = lo.min(h);
-            hi = hi.max(h);
+    for iy in (r.iy0..r.iy1).step_by(stride) {
+        for &h in s[grid.index(r.ix0, iy)..grid.index(r.ix1, iy)].iter().step_by(stride) {
+            // Plain compares, not f64::min/max: their NaN handling doubles the loop.
+            lo = if h < lo { h } else { lo };
+            hi = if h > hi { h } else { hi };
         }
     }
     if !(hi >= lo) {
@@ -490,6 +483,61 @@ fn height_range(grid: &Grid, view: &View, style: &Style) -> [f64; 2] {
     [mid - half, mid + half]
 }
 
+/// Entries of a colour lookup table: a ramp quantised to 256 steps is finer than the eye
+/// (and the u8 output) separates, and a lookup is a fraction of evaluating the ramp.
+const LUT: usize = 256;
+
+/// The base colours of one frame, as lookup tables over `t` in [0, 1].
+struct Palette {
+    cut: [[u16; 3]; LUT],
+    fill: [[u16; 3]; LUT],
+    hypso: [[u16; 3]; LUT],
+}
+
+impl Palette {
+    fn new() -> Self {
+        let table = |stops: &[[f64; 3]]| {
+            std::array::from_fn(|i| ramp(stops, i as f64 / (LUT - 1) as f64).map(|v| to_u8(v) as u16))
+        };
+        Palette { cut: table(&CUT), fill: table(&FILL), hypso: table(&HYPSO) }
+    }
+
+    /// The table entry nearest `t` (clamped; NaN reads as 0).
+    #[inline]
+    fn at(table: &[[u16; 3]; LUT], t: f64) -> [u16; 3] {
+        table[((t * (LUT - 1) as f64 + 0.5) as usize).min(LUT - 1)]
+    }
+}
+
+/// Per-row working arrays of [`draw_terrain`].
+#[derive(Default)]
+struct RowScratch {
+    /// Surface heights interpolated to world `y - cell`, `y` and `y + cell` of the pixel
+    /// row, per grid column in view (clamped at the grid's edges).
+    below: Vec<f64>,
+    at: Vec<f64>,
+    above: Vec<f64>,
+    /// Bedrock and target heights at the row's y, per grid column in view.
+    rock: Vec<f64>,
+    target: Vec<f64>,
+    /// Per on-grid pixel: surface height, m.
+    h: Vec<f64>,
+    /// Exaggerated slope along x, then the shade factor.
+    gx: Vec<f64>,
+    /// Exaggerated slope along y.
+    gy: Vec<f64>,
+    /// Soil thickness over bedrock, m.
+    soil: Vec<f64>,
+    /// Surface minus target, m (NaN: no target).
+    d: Vec<f64>,
+}
+
+/// `out[k] = lerp(a[k], b[k], t)`: contiguous, so it vectorises.
+fn lerp_rows(out: &mut Vec<f64>, a: &[f64], b: &[f64], t: f64) {
+    out.clear();
+    out.extend(a.iter().zip(b).map(|(&a, &b)| lerp(a, b, t)));
+}
+
 fn draw_terrain(frame: &mut Frame, grid: &Grid, target: Option<&[f64]>, px: &PixelMap, style: &Style) {
     let (nx, ny, cell, [ox, oy]) = (grid.nx(), grid.ny(), grid.cell_size(), grid.origin());
     let mut cols = Vec::with_capacity(frame.width);
@@ -497,53 +545,105 @@ fn draw_terrain(frame: &mut Frame, grid: &Grid, target: Option<&[f64]>, px: &Pix
     axis_taps(&mut cols, frame.width, px.view.x0 + 0.5 * px.mx, px.mx, ox, cell, nx);
     // Rows run from the top (largest y) down.
     axis_taps(&mut rows, frame.height, px.view.y1 - 0.5 * px.my, -px.my, oy, cell, ny);
+    // The on-grid columns are one contiguous run: pixel x grows with the column, and so
+    // do their grid columns, from k0 to k1 inclusive.
+    let ca = cols.iter().position(|t| t.on_grid).unwrap_or(0);
+    let cb = cols.iter().rposition(|t| t.on_grid).map_or(0, |i| i + 1);
+    let cols = &mut cols[ca..cb];
+    let (k0, k1) = match (cols.first(), cols.last()) {
+        (Some(first), Some(last)) => (first.i[0], last.i[3]),
+        _ => (0, 0),
+    };
+    for t in cols.iter_mut() {
+        t.i = t.i.map(|i| i - k0);
+        t.inv_span *= style.relief_exaggeration;
+    }
+    let cols = &*cols;
     let surf = grid.surface();
     let rock = grid.bedrock();
     let [lo, hi] = height_range(grid, &px.view, style);
     let inv_range = 1.0 / (hi - lo);
     let band = style.on_grade_band_m;
     let inv_scale = 1.0 / (style.cut_fill_scale_m - band);
-    let k = style.relief_exaggeration;
-    // Light from the north-west (-x, +y) at 45 degrees: n.l for the normal (-gx, -gy, 1).
+    // Light from the north-west (-x, +y) at 45 degrees: n.l for the normal (-gx, -gy, 1),
+    // scaled so that flat ground has shade 1.
     let (elev, ambient) = (std::f64::consts::FRAC_PI_4, 0.35);
     let (lxy, lz) = (elev.cos() * std::f64::consts::FRAC_1_SQRT_2, elev.sin());
+    let diffuse = (1.0 - ambient) / lz;
     let bg = style.background;
+    let palette = Palette::new();
+    let mut sc = RowScratch::default();
+    for v in [&mut sc.h, &mut sc.gx, &mut sc.gy, &mut sc.soil, &mut sc.d] {
+        v.resize(cols.len(), f64::NAN);
+    }
     for (r, row) in rows.iter().enumerate() {
         let line = &mut frame.rgb[r * frame.width * 3..(r + 1) * frame.width * 3];
+        if !row.on_grid || cols.is_empty() {
+            line.chunks_exact_mut(3).for_each(|p| p.copy_from_slice(&bg));
+            continue;
+        }
+        line[..ca * 3].chunks_exact_mut(3).for_each(|p| p.copy_from_slice(&bg));
+        line[cb * 3..].chunks_exact_mut(3).for_each(|p| p.copy_from_slice(&bg));
+        // Pass 1, along y: bilinear interpolation is separable, so interpolate the grid rows
+        // to this pixel row's y (and one cell either side, for the central differences)
+        // once per grid column, not once per pixel.
         let [rm, r0, r1, r2] = row.i.map(|i| i * nx);
         let ty = row.t;
-        for (c, col) in cols.iter().enumerate() {
-            let out = &mut line[c * 3..c * 3 + 3];
-            if !(row.on_grid && col.on_grid) {
-                out.copy_from_slice(&bg);
-                continue;
-            }
+        fn span(v: &[f64], r: usize, k: (usize, usize)) -> &[f64] {
+            &v[r + k.0..=r + k.1]
+        }
+        let k = (k0, k1);
+        lerp_rows(&mut sc.below, span(surf, rm, k), span(surf, r0, k), ty);
+        lerp_rows(&mut sc.at, span(surf, r0, k), span(surf, r1, k), ty);
+        lerp_rows(&mut sc.above, span(surf, r1, k), span(surf, r2, k), ty);
+        lerp_rows(&mut sc.rock, span(rock, r0, k), span(rock, r1, k), ty);
+        if let Some(t) = target {
+            lerp_rows(&mut sc.target, span(t, r0, k), span(t, r1, k), ty);
+        }
+        // Pass 2, along x: height, central-difference slopes, soil thickness and the
+        // distance to grade per pixel.
+        let inv_dy = style.relief_exaggeration * row.inv_span;
+        let (below, at, above) = (&sc.below, &sc.at, &sc.above);
+        for (j, col) in cols.iter().enumerate() {
             let [cm, c0, c1, c2] = col.i;
             let tx = col.t;
-            let a = [surf[r0 + cm], surf[r0 + c0], surf[r0 + c1], surf[r0 + c2]];
-            let b = [surf[r1 + cm], surf[r1 + c0], surf[r1 + c1], surf[r1 + c2]];
-            let h = lerp(lerp(a[1], a[2], tx), lerp(b[1], b[2], tx), ty);
-            let h_xm = lerp(lerp(a[0], a[1], tx), lerp(b[0], b[1], tx), ty);
-            let h_xp = lerp(lerp(a[2], a[3], tx), lerp(b[2], b[3], tx), ty);
-            let h_ym = lerp(lerp(surf[rm + c0], surf[rm + c1], tx), lerp(a[1], a[2], tx), ty);
-            let h_yp = lerp(lerp(b[1], b[2], tx), lerp(surf[r2 + c0], surf[r2 + c1], tx), ty);
-            let gx = k * (h_xp - h_xm) * col.inv_span;
-            let gy = k * (h_yp - h_ym) * row.inv_span;
+            let (a0, a1) = (at[c0], at[c1]);
+            let h = lerp(a0, a1, tx);
+            sc.h[j] = h;
+            sc.gx[j] = col.inv_span * (lerp(a1, at[c2], tx) - lerp(at[cm], a0, tx));
+            sc.gy[j] = inv_dy * (lerp(above[c0], above[c1], tx) - lerp(below[c0], below[c1], tx));
+            sc.soil[j] = h - lerp(sc.rock[c0], sc.rock[c1], tx);
+            if target.is_some() {
+                sc.d[j] = h - lerp(sc.target[c0], sc.target[c1], tx);
+            }
+        }
+        // Pass 3, shade: branch-free arithmetic on slices, which the compiler vectorises
+        // (the square root and division dominate a pixel's cost done one at a time).
+        for (g, &gy) in sc.gx.iter_mut().zip(&sc.gy) {
+            let gx = *g;
             let ndl = (gx * lxy - gy * lxy + lz) / (1.0 + gx * gx + gy * gy).sqrt();
-            let shade = ambient + (1.0 - ambient) * ndl.max(0.0) / lz;
-            let bil =
-                |v: &[f64]| lerp(lerp(v[r0 + c0], v[r0 + c1], tx), lerp(v[r1 + c0], v[r1 + c1], tx), ty);
-            let base = if h - bil(rock) < style.bedrock_thickness_m {
-                BEDROCK
+            *g = ambient + diffuse * ndl.max(0.0);
+        }
+        // Pass 4, colour: base colour from the tables, times the shade in 8.8 fixed point.
+        let out = &mut line[ca * 3..cb * 3];
+        for (j, p) in out.chunks_exact_mut(3).enumerate() {
+            let d = sc.d[j];
+            let base = if sc.soil[j] < style.bedrock_thickness_m {
+                BEDROCK_U16
+            } else if !d.is_finite() {
+                Palette::at(&palette.hypso, (sc.h[j] - lo) * inv_range)
+            } else if d.abs() <= band {
+                ON_GRADE_U16
+            } else if d > 0.0 {
+                Palette::at(&palette.cut, (d - band) * inv_scale)
             } else {
-                match target.map(|t| h - bil(t)) {
-                    Some(d) if d.is_finite() => cut_fill(d, band, inv_scale),
-                    _ => ramp(&HYPSO, (h - lo) * inv_range),
-                }
+                Palette::at(&palette.fill, (-d - band) * inv_scale)
             };
-            out[0] = to_u8(base[0] * shade);
-            out[1] = to_u8(base[1] * shade);
-            out[2] = to_u8(base[2] * shade);
+            // Shade is in [ambient, 1 / sin(elevation)], so this stays well inside u32.
+            let shade = (sc.gx[j] * 256.0) as u32;
+            for (o, b) in p.iter_mut().zip(base) {
+                *o = ((b as u32 * shade + 128) >> 8).min(255) as u8;
+            }
         }
     }
 }
