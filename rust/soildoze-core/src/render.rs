@@ -815,6 +815,18 @@ mod tests {
     }
 
     #[test]
+    fn one_cell_and_one_row_grids_render() {
+        for (nx, ny) in [(1, 1), (1, 5), (7, 1), (2, 2)] {
+            let g = grid_of(nx, ny, 0.5, |x, y| 0.1 * x - 0.2 * y);
+            let t = vec![0.0; nx * ny];
+            let v = View { x0: -1.0, y0: -1.0, x1: 5.0, y1: 4.0 };
+            let f =
+                render_top_down(&g, Some(&t), &v, &Overlay::default(), 30, 20, &Style::default()).unwrap();
+            assert!(f.rgb.chunks(3).any(|p| p != Style::default().background), "{nx} x {ny}");
+        }
+    }
+
+    #[test]
     fn cut_reads_red_and_fill_reads_blue() {
         // Flat surface at 0; target 0.2 m below it on the left half (cut), above on the right.
         let g = grid_of(40, 20, 0.1, |_, _| 0.0);
