@@ -1,6 +1,7 @@
 //! SoilDoze simulation core: soil mechanics (the Fundamental Equation of Earthmoving and
 //! soil state), soil materials, the embedded scene files and a top-down software renderer.
-//! Pure Rust, no Python: `cargo test` runs without an interpreter. The Python binding lives in `rust/soildoze-py`.
+//! Pure Rust, no Python: `cargo test` runs without an interpreter. The Python binding lives
+//! in `rust/soildoze-py`.
 #![warn(missing_docs)]
 
 pub mod assets;
