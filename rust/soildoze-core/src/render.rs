@@ -16,9 +16,13 @@
 //! from above. Pixel `(col, row)` shows world point
 //! `(x0 + (col + 0.5) * (x1 - x0) / width, y1 - (row + 0.5) * (y1 - y0) / height)`.
 //!
-//! Cost: per pixel a handful of multiply-adds on 12 cached heights; the per-column and
-//! per-row sampling weights are computed once per frame, and [`render_top_down_into`]
-//! reuses a frame's buffer, so a frame allocates nothing per pixel.
+//! Cost: bilinear sampling is done separably (grid rows interpolated to each pixel row
+//! once, then per pixel along x), colours come from 256-entry tables and shading is fixed
+//! point; the per-row work arrays are allocated once per frame and [`render_top_down_into`]
+//! reuses a frame's buffer, so nothing is allocated per pixel. On the shared 2-core machine
+//! (`cargo bench -p soildoze-core --bench render`) a 160x120 frame of a 40 m x 8 m lane
+//! takes about 0.5-1 ms and a 400x300 frame 2-4 ms: more than one physics step, so render
+//! on demand (videos), not every step of training.
 
 use crate::terrain::Grid;
 use crate::{SimError, SimResult};
