@@ -4,8 +4,28 @@
 
 use crate::error::{SimError, SimResult};
 use crate::scene::Scene;
+use crate::soil::fee::smooth_tool_friction;
 use crate::tool::blade::BladePose;
+use crate::tool::pile::section_shape;
 use crate::world::{Ledger, SoilWorld};
+
+/// Distances ahead of the cutting edge at which the series sample the terrain, m: 0 to
+/// 2 m (the seed's `d_cutoff`) every 0.1 m.
+pub const AHEAD_OFFSETS: [f64; 21] =
+    [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0];
+
+/// A commanded cut profile, one entry per physics step: the blade follows the ground,
+/// its edge `depth[i]` below the surface just ahead of it, moving at `speed[i]`, its face
+/// at `blade_angle[i]`.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct RigProfile {
+    /// Depth of the cutting edge below the ground just ahead of it, m.
+    pub depth: Vec<f64>,
+    /// Horizontal speed along +x, m/s.
+    pub speed: Vec<f64>,
+    /// Face angle from the horizontal, rad.
+    pub blade_angle: Vec<f64>,
+}
 
 /// The command of one run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,6 +71,36 @@ pub struct RigSeries {
     pub carved: Vec<f64>,
     /// Particles alive (0 without particles).
     pub particles: Vec<f64>,
+    /// Face angle from the horizontal, rad.
+    pub angle: Vec<f64>,
+    /// Edge velocity along x, m/s.
+    pub vx: Vec<f64>,
+    /// Edge velocity up, m/s.
+    pub vz: Vec<f64>,
+    /// FEE terms of the whole blade, N (slices summed, `terms * slice width`):
+    /// `gamma d^2 N_gamma`, `c d N_c`, `Q N_Q`, `c_a d N_ca`.
+    pub terms: [Vec<f64>; 4],
+    /// The soil being cut (mean over the slices in contact; without contact the top layer
+    /// just ahead of the edge's centre): friction angle `phi`, rad.
+    pub friction_angle: Vec<f64>,
+    /// ... cohesion `c`, Pa.
+    pub cohesion: Vec<f64>,
+    /// ... moist unit weight `gamma`, N/m^3.
+    pub unit_weight: Vec<f64>,
+    /// ... void ratio `e`.
+    pub void_ratio: Vec<f64>,
+    /// ... relative density `I_d` in [0, 1].
+    pub relative_density: Vec<f64>,
+    /// ... soil-tool friction angle `delta` the FEE used (after velocity smoothing), rad.
+    pub delta: Vec<f64>,
+    /// ... soil-tool adhesion `c_a` the FEE used (after velocity smoothing), Pa.
+    pub adhesion: Vec<f64>,
+    /// Height map along the blade's centre line at `AHEAD_OFFSETS` ahead of the edge,
+    /// row-major (step, offset), m.
+    pub ahead_height: Vec<f64>,
+    /// Height of the surcharge pile above the ground at the same points (mean over the
+    /// slices; 0 with particles, whose pile is not a section), row-major, m.
+    pub ahead_pile: Vec<f64>,
 }
 
 /// The blade rig over a soil world.
@@ -128,36 +178,168 @@ impl BladeRig {
         self.world.reset_blade();
         let before = self.world.ledger();
         let mut s = RigSeries::default();
-        let n = self.world.blade.slices.len() as f64;
-        let w_s = self.world.blade.slice_width();
         let mut pose = BladePose { edge: [x0, y0, z], yaw: 0.0, angle };
         for i in 0..steps {
             let t = (i + 1) as f64 * dt;
             pose.edge[0] = x0 + cmd.speed * t;
-            let report = self.world.step(pose, [cmd.speed, 0.0, 0.0]);
-            let slices = &self.world.blade.slices;
-            let contact: Vec<_> = slices.iter().filter(|k| k.diag.depth > 0.0).collect();
-            s.t.push(t);
-            s.x.push(pose.edge[0]);
-            s.z.push(pose.edge[2]);
-            s.fx.push(report.wrench.force[0]);
-            s.fz.push(report.wrench.force[2]);
-            s.depth.push(slices.iter().map(|k| k.diag.depth).sum::<f64>() / n);
-            s.surcharge.push(slices.iter().map(|k| k.diag.surcharge * w_s).sum());
-            s.alpha.push(slices.iter().map(|k| k.diag.alpha).sum::<f64>() / n);
-            s.rho.push(slices.iter().map(|k| k.diag.rho).sum::<f64>() / n);
-            s.beta.push(if contact.is_empty() {
-                0.0
-            } else {
-                contact.iter().map(|k| k.diag.beta).sum::<f64>() / contact.len() as f64
-            });
-            s.singular.push(slices.iter().any(|k| k.diag.singular));
-            s.pile_solid.push(self.world.pile.total());
-            s.carved.push(report.carved);
-            s.particles.push(self.world.particles.as_ref().map_or(0, |p| p.len()) as f64);
+            self.step_and_record(&mut s, t, pose, [cmd.speed, 0.0, 0.0]);
         }
         self.world.release_pile(&pose);
         let after = self.world.ledger();
         Ok((s, before, after))
+    }
+
+    /// Runs a cut profile from the start (one command per physics step, see
+    /// `RigProfile`), then lifts the blade (its pile is left on the ground). The edge's
+    /// height follows the ground ahead of it; the velocity passed to the soil is the pose's
+    /// own (finite differences). Returns the series and the ledger before and after.
+    pub fn run_profile(&mut self, p: &RigProfile) -> SimResult<(RigSeries, Ledger, Ledger)> {
+        let n = p.depth.len();
+        if n == 0 || n > 3_600_000 {
+            return Err(SimError::invalid("depth", "1 to 3,600,000 per-step commands", n as f64));
+        }
+        for (name, len) in [("speed", p.speed.len()), ("blade_angle", p.blade_angle.len())] {
+            if len != n {
+                return Err(SimError::invalid(
+                    name,
+                    &format!("{n} per-step commands (as depth)"),
+                    len as f64,
+                ));
+            }
+        }
+        let blade_h = self.world.blade.height;
+        for i in 0..n {
+            let (d, v, a) = (p.depth[i], p.speed[i], p.blade_angle[i]);
+            if !(d.is_finite() && (-1.0..=blade_h).contains(&d)) {
+                return Err(SimError::invalid(
+                    &format!("depth[{i}]"),
+                    &format!("a depth in [-1, blade height {blade_h}] m"),
+                    d,
+                ));
+            }
+            if !(v.is_finite() && v.abs() <= 10.0) {
+                return Err(SimError::invalid(&format!("speed[{i}]"), "a speed in [-10, 10] m/s", v));
+            }
+            if !(a.is_finite() && a > 0.35 && a < 2.8) {
+                return Err(SimError::invalid(
+                    &format!("blade_angle[{i}]"),
+                    "an angle in (0.35, 2.8) rad",
+                    a,
+                ));
+            }
+        }
+        let dt = self.world.scene.dt_s;
+        let [x0, y0, ground] = self.start();
+        let ahead = self.world.blade.sampling.profile.start;
+        self.world.reset_blade();
+        let before = self.world.ledger();
+        let mut s = RigSeries::default();
+        let mut pose = BladePose { edge: [x0, y0, ground - p.depth[0]], yaw: 0.0, angle: p.blade_angle[0] };
+        for i in 0..n {
+            let t = (i + 1) as f64 * dt;
+            let prev = pose.edge;
+            pose.edge[0] += p.speed[i] * dt;
+            pose.edge[2] = self.world.grid.sample(pose.edge[0] + ahead, y0) - p.depth[i];
+            pose.angle = p.blade_angle[i];
+            let v = [(pose.edge[0] - prev[0]) / dt, 0.0, (pose.edge[2] - prev[2]) / dt];
+            self.step_and_record(&mut s, t, pose, v);
+        }
+        self.world.release_pile(&pose);
+        let after = self.world.ledger();
+        Ok((s, before, after))
+    }
+
+    /// One world step at `pose` and `velocity`, its outcome appended to `s`.
+    fn step_and_record(&mut self, s: &mut RigSeries, t: f64, pose: BladePose, velocity: [f64; 3]) {
+        let report = self.world.step(pose, velocity);
+        let w = &self.world;
+        let slices = &w.blade.slices;
+        let n = slices.len() as f64;
+        let w_s = w.blade.slice_width();
+        let contact: Vec<_> = slices.iter().filter(|k| k.diag.depth > 0.0).collect();
+        s.t.push(t);
+        s.x.push(pose.edge[0]);
+        s.z.push(pose.edge[2]);
+        s.fx.push(report.wrench.force[0]);
+        s.fz.push(report.wrench.force[2]);
+        s.depth.push(slices.iter().map(|k| k.diag.depth).sum::<f64>() / n);
+        s.surcharge.push(slices.iter().map(|k| k.diag.surcharge * w_s).sum());
+        s.alpha.push(slices.iter().map(|k| k.diag.alpha).sum::<f64>() / n);
+        s.rho.push(slices.iter().map(|k| k.diag.rho).sum::<f64>() / n);
+        s.beta.push(if contact.is_empty() {
+            0.0
+        } else {
+            contact.iter().map(|k| k.diag.beta).sum::<f64>() / contact.len() as f64
+        });
+        s.singular.push(slices.iter().any(|k| k.diag.singular));
+        s.pile_solid.push(w.pile.total());
+        s.carved.push(report.carved);
+        s.particles.push(w.particles.as_ref().map_or(0, |p| p.len()) as f64);
+        s.angle.push(pose.angle);
+        s.vx.push(velocity[0]);
+        s.vz.push(velocity[2]);
+        for (j, series) in s.terms.iter_mut().enumerate() {
+            series.push(slices.iter().map(|k| k.diag.terms[j] * w_s).sum());
+        }
+        // The soil being cut: [phi, c, gamma, e, I_d, delta, c_a].
+        let mut truth = [0.0; 7];
+        if contact.is_empty() {
+            let f = pose.forward();
+            let ahead = w.blade.sampling.profile.start;
+            let (x, y) = (pose.edge[0] + ahead * f[0], pose.edge[1] + ahead * f[1]);
+            let top = w.grid.cell_at(x, y).and_then(|(ix, iy)| w.grid.top(w.grid.index(ix, iy)).copied());
+            let (m, e) =
+                top.map_or((0, w.materials[0].loose_void_ratio), |l| (l.material as usize, l.void_ratio));
+            let sm = &w.materials[m];
+            let p = sm.material.properties(e);
+            let face = pose.face();
+            let v_face = velocity[0] * face[0] + velocity[1] * face[1] + velocity[2] * face[2];
+            let (delta, ca) =
+                smooth_tool_friction(sm.tool_friction_angle, p.adhesion, v_face, sm.heuristics.tangent_fade);
+            truth = [p.friction_angle, p.cohesion, p.unit_weight, e, p.relative_density, delta, ca];
+        } else {
+            let c = contact.len() as f64;
+            for k in &contact {
+                let p = w.materials[k.diag.material as usize].material.properties(k.diag.void_ratio);
+                let row = [
+                    p.friction_angle,
+                    p.cohesion,
+                    p.unit_weight,
+                    k.diag.void_ratio,
+                    p.relative_density,
+                    k.diag.delta,
+                    k.diag.adhesion,
+                ];
+                for (acc, v) in truth.iter_mut().zip(row) {
+                    *acc += v / c;
+                }
+            }
+        }
+        let [phi, coh, gamma, e, rd, delta, ca] = truth;
+        s.friction_angle.push(phi);
+        s.cohesion.push(coh);
+        s.unit_weight.push(gamma);
+        s.void_ratio.push(e);
+        s.relative_density.push(rd);
+        s.delta.push(delta);
+        s.adhesion.push(ca);
+        // What a machine's terrain sensor sees ahead: the height map, and the pile on it.
+        let f = pose.forward();
+        let sections: Vec<(f64, f64)> = (0..slices.len())
+            .map(|k| {
+                let (area, tan) = w.pile_section(k);
+                if area > 0.0 {
+                    section_shape(area, tan)
+                } else {
+                    (0.0, 0.0)
+                }
+            })
+            .collect();
+        for o in AHEAD_OFFSETS {
+            s.ahead_height.push(w.grid.sample(pose.edge[0] + o * f[0], pose.edge[1] + o * f[1]));
+            let pile: f64 =
+                sections.iter().map(|&(h, b)| if b > 0.0 { h * (1.0 - o / b).max(0.0) } else { 0.0 }).sum();
+            s.ahead_pile.push(pile / n);
+        }
     }
 }

@@ -443,7 +443,7 @@ impl SoilWorld {
     }
 
     /// Bulk section (m^2) and mean tan(repose) of slice `k`'s pile.
-    fn pile_section(&self, k: usize) -> (f64, f64) {
+    pub fn pile_section(&self, k: usize) -> (f64, f64) {
         let solids = self.pile.slice_solids(k);
         let total: f64 = solids.iter().sum();
         if total <= 0.0 {

@@ -1,10 +1,10 @@
 //! `soildoze.BladeRig`: the blade rig over a scene (conversion only; the physics is in
 //! `soildoze_core::rig`).
 
-use numpy::{PyArray1, PyArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::rig::{BladeRig, RigCommand, RigProfile, RigSeries, AHEAD_OFFSETS};
 use soildoze_core::scene::{OverrideValue, Scene};
 use soildoze_core::soil::fee::smooth_tool_friction;
 use soildoze_core::SimError;
@@ -72,6 +72,60 @@ fn dict_of_series<'py>(py: Python<'py>, cols: Vec<(&str, Vec<f64>)>) -> PyResult
     Ok(d)
 }
 
+/// The dict `run` and `run_profile` return.
+fn series_dict<'py>(
+    py: Python<'py>,
+    s: RigSeries,
+    before: f64,
+    after: f64,
+    spilled: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let steps = s.t.len();
+    let singular: Vec<bool> = s.singular.clone();
+    let [tg, tc, tq, ta] = s.terms;
+    let d = dict_of_series(
+        py,
+        vec![
+            ("t", s.t),
+            ("x", s.x),
+            ("z", s.z),
+            ("fx", s.fx),
+            ("fz", s.fz),
+            ("depth", s.depth),
+            ("surcharge", s.surcharge),
+            ("alpha", s.alpha),
+            ("rho", s.rho),
+            ("beta", s.beta),
+            ("pile_solid_m3", s.pile_solid),
+            ("carved_solid_m3", s.carved),
+            ("particles", s.particles),
+            ("angle", s.angle),
+            ("vx", s.vx),
+            ("vz", s.vz),
+            ("term_gamma", tg),
+            ("term_c", tc),
+            ("term_q", tq),
+            ("term_ca", ta),
+            ("friction_angle", s.friction_angle),
+            ("cohesion", s.cohesion),
+            ("unit_weight", s.unit_weight),
+            ("void_ratio", s.void_ratio),
+            ("relative_density", s.relative_density),
+            ("delta", s.delta),
+            ("adhesion", s.adhesion),
+        ],
+    )?;
+    let n = AHEAD_OFFSETS.len();
+    d.set_item("ahead_offsets", PyArray1::from_slice(py, &AHEAD_OFFSETS))?;
+    d.set_item("ahead_height", PyArray1::from_vec(py, s.ahead_height).reshape([steps, n])?)?;
+    d.set_item("ahead_pile", PyArray1::from_vec(py, s.ahead_pile).reshape([steps, n])?)?;
+    d.set_item("singular", PyArray1::from_vec(py, singular))?;
+    d.set_item("soil_solid_m3_before", before)?;
+    d.set_item("soil_solid_m3_after", after)?;
+    d.set_item("spilled_solid_m3", spilled)?;
+    Ok(d)
+}
+
 #[pymethods]
 impl PyBladeRig {
     /// A rig for `scene` (a name under envs/ or a path), every stratum of soil `soil` if
@@ -115,30 +169,36 @@ impl PyBladeRig {
             rig.run(&cmd)
         });
         let (s, before, after) = result.map_err(|e| errors::to_py(py, e))?;
-        let singular: Vec<bool> = s.singular.clone();
-        let d = dict_of_series(
-            py,
-            vec![
-                ("t", s.t),
-                ("x", s.x),
-                ("z", s.z),
-                ("fx", s.fx),
-                ("fz", s.fz),
-                ("depth", s.depth),
-                ("surcharge", s.surcharge),
-                ("alpha", s.alpha),
-                ("rho", s.rho),
-                ("beta", s.beta),
-                ("pile_solid_m3", s.pile_solid),
-                ("carved_solid_m3", s.carved),
-                ("particles", s.particles),
-            ],
-        )?;
-        d.set_item("singular", PyArray1::from_vec(py, singular))?;
-        d.set_item("soil_solid_m3_before", before.total())?;
-        d.set_item("soil_solid_m3_after", after.total())?;
-        d.set_item("spilled_solid_m3", after.spilled)?;
-        Ok(d)
+        series_dict(py, s, before.total(), after.total(), after.spilled)
+    }
+
+    /// Runs a cut profile from the scene's start: one command per physics step, the
+    /// edge `depth[i]` m below the ground just ahead of it (it follows the ground), moving
+    /// at `speed[i]` m/s along +x, the face at `blade_angle[i]` rad from the horizontal.
+    /// With `reset`, the terrain is regenerated first. Returns the same dict as `run`.
+    #[pyo3(signature = (*, depth, speed, blade_angle, reset = true))]
+    fn run_profile<'py>(
+        &mut self,
+        py: Python<'py>,
+        depth: PyReadonlyArray1<'py, f64>,
+        speed: PyReadonlyArray1<'py, f64>,
+        blade_angle: PyReadonlyArray1<'py, f64>,
+        reset: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let profile = RigProfile {
+            depth: depth.as_array().to_vec(),
+            speed: speed.as_array().to_vec(),
+            blade_angle: blade_angle.as_array().to_vec(),
+        };
+        let rig = &mut self.rig;
+        let result = py.detach(|| {
+            if reset {
+                rig.reset()?;
+            }
+            rig.run_profile(&profile)
+        });
+        let (s, before, after) = result.map_err(|e| errors::to_py(py, e))?;
+        series_dict(py, s, before.total(), after.total(), after.spilled)
     }
 
     /// Blade width, m.

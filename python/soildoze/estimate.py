@@ -1,0 +1,396 @@
+"""A soil-property estimator to beat: bounded nonlinear least squares through the FEE.
+
+``python -m soildoze.estimate --data DIR [DIR ...]`` fits, on windows of each dataset's
+held-out episodes, the soil parameters ``phi, c, gamma, delta, c_a`` that make
+:func:`soildoze.fee` reproduce the sensed blade force, and reports the error of each
+parameter and of the predicted force, with the geometry (``alpha``, ``rho``, ``d``, and
+the surcharge ``Q``) either sensed (fitted to the height map ahead, as the seed does) or
+taken from the simulator's truth.
+
+The model of one step (per metre of blade width, times the width):
+
+- ``d, alpha, rho`` sensed: a line fitted by least squares, equal weights (the seed's
+  D_FEE setting, ``d_cutoff = 2 m``, ``lambda = 0``), to the height map ahead at 0.1-2 m;
+  ``alpha`` its slope angle, ``d = (z0 - z_edge) cos(alpha)``, ``rho = angle + alpha``.
+- ``Q`` sensed: the pile seen ahead of the blade over the wedge's top ``L1 = d (cot rho +
+  cot beta)``, times ``kappa gamma``; ``kappa`` (the pile's loose unit weight over the
+  in-situ one) is the one quantity learned from the training episodes' truth.
+- The force passes the solver's first-order force filter ``a = 0.5`` (Vortex's "FEE Force
+  Filtering Factor", the same in every preset; a solver setting, not a soil property),
+  started at the window's first prediction.
+- ``delta`` and ``c_a`` carry the rig's velocity smoothing ``tanh(-C1 v_face)`` with the
+  tool's ``C1 = 100 s/m`` (a property of the tool interface, not of the soil) and the
+  blade's own sensed velocity.
+
+Uncertainties are one standard deviation from the Jacobian at the solution:
+``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import soildoze
+from soildoze.dataset import load
+
+#: Parameters in fit order, their display unit's scale and name, and bounds (SI).
+PARAMS = ("friction_angle", "cohesion", "unit_weight", "tool_friction_angle", "adhesion")
+_SCALE = np.array([1.0, 1e3, 1e3, 1.0, 1e3])  # fit variables: rad, kPa, kN/m^3, rad, kPa
+_LOWER = np.array([math.radians(10.0), 0.0, 10e3, 0.0, 0.0])
+_UPPER = np.array([math.radians(50.0), 100e3, 25e3, math.radians(35.0), 50e3])
+_STARTS = (
+    np.array([math.radians(25.0), 5e3, 16e3, math.radians(12.0), 1e3]),
+    np.array([math.radians(38.0), 1e3, 18e3, math.radians(20.0), 0.0]),
+    np.array([math.radians(20.0), 30e3, 17e3, math.radians(15.0), 8e3]),
+)
+#: Display: name, unit, factor from SI.
+DISPLAY = {
+    "friction_angle": ("phi", "deg", 180.0 / math.pi),
+    "cohesion": ("c", "kPa", 1e-3),
+    "unit_weight": ("gamma", "kN/m^3", 1e-3),
+    "tool_friction_angle": ("delta", "deg", 180.0 / math.pi),
+    "adhesion": ("c_a", "kPa", 1e-3),
+}
+TANGENT_FADE_S_PER_M = 100.0
+FORCE_FILTER = 0.5
+#: The seed's Vortex figure for its learned estimator (thesis, D_FEE): force error.
+SEED_FORCE_ERROR = "< 2 kN (13 % of the measured force), learned estimator on Vortex data"
+
+
+@dataclass
+class Window:
+    """The steps of one estimation window (arrays of equal length)."""
+
+    episode: int
+    fx: NDArray[np.float64]
+    fz: NDArray[np.float64]
+    angle: NDArray[np.float64]
+    v_face: NDArray[np.float64]
+    sensed: dict[str, NDArray[np.float64]]  # depth, alpha, rho, pile_x, pile_h (2-D)
+    true: dict[str, NDArray[np.float64]]  # depth, alpha, rho, surcharge (per m), params
+    truth: dict[str, float]  # the soil parameters the window's force came from
+
+
+def sensed_geometry(
+    ahead_height: NDArray[np.float64], offsets: NDArray[np.float64], z_edge: NDArray[np.float64],
+    angle: NDArray[np.float64], start: float = 0.1, cutoff: float = 2.0,
+) -> dict[str, NDArray[np.float64]]:
+    """``d, alpha, rho`` from the height map ahead, fitted as the seed does (flat weights).
+
+    Args:
+        ahead_height: Heights ahead of the edge, shape (steps, offsets), m.
+        offsets: Distances ahead of the edge of the columns, m.
+        z_edge: Cutting edge heights, m.
+        angle: Face angles from the horizontal, rad.
+        start: First distance used (the cells at the edge are being carved), m.
+        cutoff: Last distance used, the seed's ``d_cutoff``, m.
+
+    Returns:
+        ``depth`` (m, perpendicular to the surface), ``alpha`` and ``rho`` (rad).
+    """
+    use = (offsets >= start - 1e-9) & (offsets <= cutoff + 1e-9)
+    x = offsets[use]
+    h = ahead_height[:, use]
+    xm = x.mean()
+    slope = ((h - h.mean(axis=1, keepdims=True)) * (x - xm)).sum(axis=1) / ((x - xm) ** 2).sum()
+    z0 = h.mean(axis=1) - slope * xm
+    alpha = np.arctan(slope)
+    return {"depth": (z0 - z_edge) * np.cos(alpha), "alpha": alpha, "rho": angle + alpha}
+
+
+def _pile_area(offsets: NDArray[np.float64], pile: NDArray[np.float64],
+               l1: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Area of the sensed pile section over ``[0, l1]`` per step (trapezoids), m^2."""
+    # The section is piecewise linear between the samples: exact trapezoids up to the
+    # sample below l1, then the part of the next interval.
+    dx = np.diff(offsets)
+    cum = np.concatenate([np.zeros((len(pile), 1)),
+                          np.cumsum(0.5 * (pile[:, 1:] + pile[:, :-1]) * dx, axis=1)], axis=1)
+    reach = np.clip(l1, 0.0, offsets[-1])
+    j = np.clip(np.searchsorted(offsets, reach, side="right") - 1, 0, len(offsets) - 2)
+    rows = np.arange(len(pile))
+    u = (reach - offsets[j]) / dx[j]
+    h0, h1 = pile[rows, j], pile[rows, j + 1]
+    part = (reach - offsets[j]) * (h0 + 0.5 * u * (h1 - h0))
+    return cum[rows, j] + part
+
+
+def predict(
+    theta: NDArray[np.float64], w: Window, geometry: str, width: float, kappa: float = 1.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The FEE's whole-blade force ``(fx, fz)`` for parameters ``theta`` (SI) on window ``w``.
+
+    Args:
+        theta: ``phi, c, gamma, delta, c_a`` (rad, Pa, N/m^3, rad, Pa).
+        w: The window.
+        geometry: ``"true"`` (the simulator's d, alpha, rho, Q) or ``"sensed"``.
+        width: Blade width, m.
+        kappa: Pile to in-situ unit weight ratio for the sensed surcharge.
+
+    Returns:
+        ``fx``, ``fz`` per step, N (tool on soil).
+    """
+    phi, c, gamma, delta, ca = theta
+    g = w.true if geometry == "true" else w.sensed
+    k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
+    args = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
+                surface_angle=g["alpha"], friction_angle=phi, cohesion=c, unit_weight=gamma,
+                tool_friction_angle=k * delta, adhesion=k * ca)
+    if geometry == "true":
+        out = soildoze.fee(**args, surcharge=w.true["surcharge"])
+    else:
+        first = soildoze.fee(**args, surcharge=0.0)
+        beta = np.where(first["beta"] > 0, first["beta"], math.pi / 4)
+        rho = args["blade_angle"]
+        l1 = np.maximum(g["depth"], 0.0) * (1.0 / np.tan(rho) + 1.0 / np.tan(beta))
+        q = kappa * gamma * _pile_area(w.sensed["pile_x"], w.sensed["pile_h"], l1)
+        out = soildoze.fee(**args, surcharge=q)
+    return _filtered(out["fx"]) * width, _filtered(out["fz"]) * width
+
+
+def _filtered(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The force filter ``y_i = a y_(i-1) + (1 - a) x_i``, ``y_0 = x_0``."""
+    from scipy.signal import lfilter
+
+    a = FORCE_FILTER
+    y, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
+    return np.asarray(y)
+
+
+@dataclass
+class Fit:
+    """One window's estimate."""
+
+    theta: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    cost: float
+
+
+def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fit:
+    """Bounded least squares (scipy ``least_squares``, trf) of ``theta`` on one window.
+
+    Three starts across the presets' range; the lowest cost wins.
+
+    Args:
+        w: The window.
+        geometry: ``"true"`` or ``"sensed"``.
+        width: Blade width, m.
+        kappa: See :func:`predict`.
+
+    Returns:
+        The estimate and its one-sigma uncertainties (SI).
+    """
+    from scipy.optimize import least_squares
+
+    scale = max(float(np.sqrt(np.mean(w.fx**2 + w.fz**2))), 100.0)
+
+    def residual(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        fx, fz = predict(u * _SCALE, w, geometry, width, kappa)
+        return np.concatenate([(fx - w.fx) / scale, (fz - w.fz) / scale])
+
+    best = None
+    for x0 in _STARTS:
+        r = least_squares(residual, x0 / _SCALE, bounds=(_LOWER / _SCALE, _UPPER / _SCALE),
+                          method="trf", x_scale="jac", max_nfev=200)
+        if best is None or r.cost < best.cost:
+            best = r
+    assert best is not None
+    m, n = best.fun.size, best.x.size
+    s2 = 2.0 * best.cost / max(m - n, 1)
+    cov = np.linalg.pinv(best.jac.T @ best.jac) * s2
+    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * _SCALE
+    return Fit(best.x * _SCALE, sigma, float(best.cost))
+
+
+def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
+            skip: int = 15, min_depth: float = 0.02) -> list[Window]:
+    """Cuts every episode into non-overlapping windows of ``length`` steps in contact.
+
+    Args:
+        manifest: The dataset's manifest.
+        tables: Its episodes.
+        length: Steps per window.
+        skip: Steps skipped at an episode's start (the pile and the force filter start up).
+        min_depth: Steps whose sensed depth is below this are left out, m.
+
+    Returns:
+        The windows, in episode order.
+    """
+    cfg = manifest["config"]
+    offsets = np.asarray(cfg["ahead_offsets_m"])
+    width = cfg["blade_width_m"]
+    entries = sorted(manifest["episodes"].values(), key=lambda e: e["file"])
+    out = []
+    for entry, table in zip(entries, tables, strict=True):
+        col = {k: table.column(k).to_numpy() for k in table.column_names
+               if k not in ("ahead_height", "ahead_pile")}
+        ahead = np.stack(table.column("ahead_height").to_numpy(zero_copy_only=False))
+        pile = np.stack(table.column("ahead_pile").to_numpy(zero_copy_only=False))
+        sensed = sensed_geometry(ahead, offsets, col["z"], col["angle"])
+        v_face = -col["vx"] * np.cos(col["angle"]) + col["vz"] * np.sin(col["angle"])
+        ok = np.zeros(len(col["t"]), bool)
+        ok[skip:] = True
+        ok &= (sensed["depth"] > min_depth) & (col["true_depth"] > min_depth)
+        idx = np.flatnonzero(ok)
+        mat = entry["true_material"]
+        for start in range(0, len(idx) - length + 1, length):
+            s = idx[start:start + length]
+            truth = {
+                "friction_angle": float(col["true_friction_angle"][s].mean()),
+                "cohesion": float(col["true_cohesion"][s].mean()),
+                "unit_weight": float(col["true_unit_weight"][s].mean()),
+                # delta and c_a before the velocity smoothing: the material's own.
+                "tool_friction_angle": mat["tool_friction_angle"],
+                "adhesion": mat["adhesion"],
+            }
+            out.append(Window(
+                episode=int(col["episode"][0]),
+                fx=col["fx"][s], fz=col["fz"][s], angle=col["angle"][s], v_face=v_face[s],
+                sensed={"depth": sensed["depth"][s], "alpha": sensed["alpha"][s],
+                        "rho": sensed["rho"][s], "pile_x": offsets, "pile_h": pile[s]},
+                true={"depth": col["true_depth"][s], "alpha": col["true_alpha"][s],
+                      "rho": col["true_rho"][s], "surcharge": col["true_surcharge"][s] / width},
+                truth=truth,
+            ))
+    return out
+
+
+def calibrate_kappa(train: list[Window], width: float) -> float:
+    """The pile's unit weight over the in-situ one, from training windows' truth (median)."""
+    ratios = []
+    for w in train:
+        theta = np.array([w.truth[p] for p in PARAMS])
+        k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
+        first = soildoze.fee(depth=w.sensed["depth"], blade_angle=w.sensed["rho"],
+                             surface_angle=w.sensed["alpha"], friction_angle=theta[0],
+                             cohesion=theta[1], unit_weight=theta[2],
+                             tool_friction_angle=k * theta[3], adhesion=k * theta[4],
+                             surcharge=0.0)
+        beta = np.where(first["beta"] > 0, first["beta"], math.pi / 4)
+        l1 = w.sensed["depth"] * (1 / np.tan(w.sensed["rho"]) + 1 / np.tan(beta))
+        area = _pile_area(w.sensed["pile_x"], w.sensed["pile_h"], l1)
+        good = area > 1e-4
+        ratios += list(w.true["surcharge"][good] / (theta[2] * area[good]))
+    return float(np.median(ratios)) if ratios else 1.0
+
+
+def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[str, Any]:
+    """Fits every held-out window of a dataset with true and with sensed geometry.
+
+    The last ``holdout`` share of the episodes (at least one) are held out; the others
+    only calibrate ``kappa``.
+
+    Args:
+        data: The dataset folder.
+        holdout: Share of episodes held out.
+        length: Steps per window.
+
+    Returns:
+        A report: per geometry, the mean absolute error and median one-sigma of each
+        parameter (SI), the force errors (N and relative), counts and ``kappa``.
+    """
+    manifest, tables = load(data)
+    width = manifest["config"]["blade_width_m"]
+    n = len(tables)
+    n_test = max(1, round(holdout * n))
+    all_eps = sorted(int(k) for k in manifest["episodes"])
+    test_ids = set(all_eps[-n_test:])
+    all_w = windows(manifest, tables, length=length)
+    train = [w for w in all_w if w.episode not in test_ids] or all_w
+    test = [w for w in all_w if w.episode in test_ids]
+    kappa = calibrate_kappa(train, width)
+    report: dict[str, Any] = {"data": str(data), "scene": manifest["config"]["scene"],
+                              "episodes": n, "test_episodes": len(test_ids),
+                              "test_windows": len(test), "window_steps": length,
+                              "kappa": kappa}
+    for geometry in ("true", "sensed"):
+        errs, sig, f_in, f_next, f_meas_in, f_meas_next = [], [], [], [], [], []
+        fits = [fit_window(w, geometry, width, kappa) for w in test]
+        for i, (w, f) in enumerate(zip(test, fits, strict=True)):
+            errs.append(f.theta - np.array([w.truth[p] for p in PARAMS]))
+            sig.append(f.sigma)
+            fx, fz = predict(f.theta, w, geometry, width, kappa)
+            f_in.append(np.sqrt(np.mean((fx - w.fx) ** 2 + (fz - w.fz) ** 2)))
+            f_meas_in.append(np.mean(np.hypot(w.fx, w.fz)))
+            # Prediction on the episode's next window, with this window's parameters.
+            if i + 1 < len(test) and test[i + 1].episode == w.episode:
+                nx = test[i + 1]
+                px, pz = predict(f.theta, nx, geometry, width, kappa)
+                f_next.append(np.sqrt(np.mean((px - nx.fx) ** 2 + (pz - nx.fz) ** 2)))
+                f_meas_next.append(np.mean(np.hypot(nx.fx, nx.fz)))
+        e, s = np.array(errs), np.array(sig)
+        report[geometry] = {
+            "mae": {p: float(np.mean(np.abs(e[:, j]))) for j, p in enumerate(PARAMS)},
+            "median_abs_error": {p: float(np.median(np.abs(e[:, j]))) for j, p in
+                                 enumerate(PARAMS)},
+            "median_sigma": {p: float(np.median(s[:, j])) for j, p in enumerate(PARAMS)},
+            "within_2_sigma": {p: float(np.mean(np.abs(e[:, j]) <= 2 * s[:, j] + 1e-12))
+                               for j, p in enumerate(PARAMS)},
+            "force_rms_in_window_n": float(np.mean(f_in)),
+            "force_rel_in_window": float(np.sum(f_in) / np.sum(f_meas_in)),
+            "force_rms_next_window_n": float(np.mean(f_next)) if f_next else float("nan"),
+            "force_rel_next_window": (float(np.sum(f_next) / np.sum(f_meas_next))
+                                      if f_next else float("nan")),
+            "mean_measured_force_n": float(np.mean(f_meas_in)),
+        }
+    return report
+
+
+def markdown(reports: list[dict[str, Any]]) -> str:
+    """The reports as a markdown table (display units)."""
+    lines = []
+    for r in reports:
+        lines += [f"### {r['scene']} ({r['data']}): {r['test_windows']} windows of "
+                  f"{r['window_steps']} steps in {r['test_episodes']} held-out episodes "
+                  f"of {r['episodes']}, kappa = {r['kappa']:.3f}", "",
+                  "| quantity | MAE, true geometry | MAE, sensed geometry | cost of sensing |"
+                  " median 1-sigma (true) | within 2 sigma (true) |",
+                  "|---|---|---|---|---|---|"]
+        for p in PARAMS:
+            name, unit, f = DISPLAY[p]
+            t, s = r["true"]["mae"][p] * f, r["sensed"]["mae"][p] * f
+            lines.append(f"| {name} ({unit}) | {t:.3g} | {s:.3g} | {s - t:+.3g} | "
+                         f"{r['true']['median_sigma'][p] * f:.3g} | "
+                         f"{r['true']['within_2_sigma'][p]:.0%} |")
+        for key, label in (("in_window", "force, fitted window"),
+                           ("next_window", "force, next window")):
+            t, s = r["true"][f"force_rms_{key}_n"], r["sensed"][f"force_rms_{key}_n"]
+            tr, sr = r["true"][f"force_rel_{key}"], r["sensed"][f"force_rel_{key}"]
+            lines.append(f"| {label} (kN RMS) | {t / 1e3:.3g} ({tr:.1%}) | "
+                         f"{s / 1e3:.3g} ({sr:.1%}) | {(s - t) / 1e3:+.3g} | | |")
+        lines += ["", f"Mean measured force {r['true']['mean_measured_force_n'] / 1e3:.3g} kN. "
+                  f"Seed, for comparison: {SEED_FORCE_ERROR}.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``python -m soildoze.estimate --data DIR [DIR ...] [--json FILE]``."""
+    ap = argparse.ArgumentParser(prog="python -m soildoze.estimate",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--data", required=True, nargs="+", help="dataset folders")
+    ap.add_argument("--window", type=int, default=120, help="steps per window")
+    ap.add_argument("--holdout", type=float, default=0.3, help="share of held-out episodes")
+    ap.add_argument("--json", help="also write the reports here")
+    args = ap.parse_args(argv)
+    try:
+        reports = [evaluate(d, holdout=args.holdout, length=args.window) for d in args.data]
+    except soildoze.SoilDozeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown(reports))
+    if args.json:
+        Path(args.json).write_text(json.dumps(reports, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
