@@ -85,6 +85,22 @@ class BladeRig:
         blade_angle: float | None = None,
         reset: bool = True,
     ) -> dict[str, Any]: ...
+    def run_profile(
+        self,
+        *,
+        depth: NDArray[np.float64],
+        speed: NDArray[np.float64],
+        blade_angle: NDArray[np.float64],
+        reset: bool = True,
+    ) -> dict[str, Any]:
+        """Per-step commands; the edge follows the ground ``depth[i]`` below it.
+
+        Returns the keys of ``run``: ``t, x, z, fx, fz, depth, surcharge, alpha, rho, beta,
+        singular, pile_solid_m3, carved_solid_m3, particles, angle, vx, vz, term_gamma,
+        term_c, term_q, term_ca, friction_angle, cohesion, unit_weight, void_ratio,
+        relative_density, delta, adhesion`` (per step), ``ahead_offsets`` (m),
+        ``ahead_height`` and ``ahead_pile`` (steps x offsets, m) and the ledger figures.
+        """
     @property
     def blade_width(self) -> float: ...
     @property

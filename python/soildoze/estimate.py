@@ -44,13 +44,16 @@ from soildoze.dataset import load
 
 #: Parameters in fit order, their display unit's scale and name, and bounds (SI).
 PARAMS = ("friction_angle", "cohesion", "unit_weight", "tool_friction_angle", "adhesion")
-_SCALE = np.array([1.0, 1e3, 1e3, 1.0, 1e3])  # fit variables: rad, kPa, kN/m^3, rad, kPa
-_LOWER = np.array([math.radians(10.0), 0.0, 10e3, 0.0, 0.0])
-_UPPER = np.array([math.radians(50.0), 100e3, 25e3, math.radians(35.0), 50e3])
+# Fit variables: the five soil parameters (rad, kPa, kN/m^3, rad, kPa), then two nuisance
+# pressures (kPa) of the seed's move-down and move-up reactions on the submerged face
+# (C4, C5: not soil properties, but a blade pushed into the ground feels them).
+_SCALE = np.array([1.0, 1e3, 1e3, 1.0, 1e3, 1e3, 1e3])
+_LOWER = np.array([math.radians(10.0), 0.0, 10e3, 0.0, 0.0, 0.0, 0.0])
+_UPPER = np.array([math.radians(50.0), 100e3, 25e3, math.radians(35.0), 50e3, 500e3, 500e3])
 _STARTS = (
-    np.array([math.radians(25.0), 5e3, 16e3, math.radians(12.0), 1e3]),
-    np.array([math.radians(38.0), 1e3, 18e3, math.radians(20.0), 0.0]),
-    np.array([math.radians(20.0), 30e3, 17e3, math.radians(15.0), 8e3]),
+    np.array([math.radians(25.0), 5e3, 16e3, math.radians(12.0), 1e3, 0.0, 0.0]),
+    np.array([math.radians(38.0), 1e3, 18e3, math.radians(20.0), 0.0, 50e3, 5e3]),
+    np.array([math.radians(20.0), 30e3, 17e3, math.radians(15.0), 8e3, 100e3, 20e3]),
 )
 #: Display: name, unit, factor from SI.
 DISPLAY = {
@@ -75,6 +78,7 @@ class Window:
     fz: NDArray[np.float64]
     angle: NDArray[np.float64]
     v_face: NDArray[np.float64]
+    vz: NDArray[np.float64]
     sensed: dict[str, NDArray[np.float64]]  # depth, alpha, rho, pile_x, pile_h (2-D)
     true: dict[str, NDArray[np.float64]]  # depth, alpha, rho, surcharge (per m), params
     truth: dict[str, float]  # the soil parameters the window's force came from
@@ -130,7 +134,8 @@ def predict(
     """The FEE's whole-blade force ``(fx, fz)`` for parameters ``theta`` (SI) on window ``w``.
 
     Args:
-        theta: ``phi, c, gamma, delta, c_a`` (rad, Pa, N/m^3, rad, Pa).
+        theta: ``phi, c, gamma, delta, c_a`` (rad, Pa, N/m^3, rad, Pa), optionally then the
+            move-down and move-up reaction pressures (Pa).
         w: The window.
         geometry: ``"true"`` (the simulator's d, alpha, rho, Q) or ``"sensed"``.
         width: Blade width, m.
@@ -139,7 +144,8 @@ def predict(
     Returns:
         ``fx``, ``fz`` per step, N (tool on soil).
     """
-    phi, c, gamma, delta, ca = theta
+    phi, c, gamma, delta, ca = theta[:5]
+    down, up = (theta[5], theta[6]) if len(theta) > 5 else (0.0, 0.0)
     g = w.true if geometry == "true" else w.sensed
     k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
     args = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
@@ -154,7 +160,13 @@ def predict(
         l1 = np.maximum(g["depth"], 0.0) * (1.0 / np.tan(rho) + 1.0 / np.tan(beta))
         q = kappa * gamma * _pile_area(w.sensed["pile_x"], w.sensed["pile_h"], l1)
         out = soildoze.fee(**args, surcharge=q)
-    return _filtered(out["fx"]) * width, _filtered(out["fz"]) * width
+    # The move-down / move-up reactions on the submerged face, as the seed's heuristics.
+    t = np.tanh(TANGENT_FADE_S_PER_M * w.vz)
+    area = np.maximum(g["depth"], 0.0) / np.abs(np.sin(args["blade_angle"])).clip(1e-3)
+    reaction = np.where(t < 0.0, down, up) * area * t
+    fx = np.where(g["depth"] > 0, out["fx"], 0.0)
+    fz = np.where(g["depth"] > 0, out["fz"] + reaction, 0.0)
+    return _filtered(fx) * width, _filtered(fz) * width
 
 
 def _filtered(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -255,6 +267,7 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
             out.append(Window(
                 episode=int(col["episode"][0]),
                 fx=col["fx"][s], fz=col["fz"][s], angle=col["angle"][s], v_face=v_face[s],
+                vz=col["vz"][s],
                 sensed={"depth": sensed["depth"][s], "alpha": sensed["alpha"][s],
                         "rho": sensed["rho"][s], "pile_x": offsets, "pile_h": pile[s]},
                 true={"depth": col["true_depth"][s], "alpha": col["true_alpha"][s],
@@ -316,8 +329,8 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
         errs, sig, f_in, f_next, f_meas_in, f_meas_next = [], [], [], [], [], []
         fits = [fit_window(w, geometry, width, kappa) for w in test]
         for i, (w, f) in enumerate(zip(test, fits, strict=True)):
-            errs.append(f.theta - np.array([w.truth[p] for p in PARAMS]))
-            sig.append(f.sigma)
+            errs.append(f.theta[:5] - np.array([w.truth[p] for p in PARAMS]))
+            sig.append(f.sigma[:5])
             fx, fz = predict(f.theta, w, geometry, width, kappa)
             f_in.append(np.sqrt(np.mean((fx - w.fx) ** 2 + (fz - w.fz) ** 2)))
             f_meas_in.append(np.mean(np.hypot(w.fx, w.fz)))
