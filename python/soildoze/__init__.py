@@ -8,7 +8,13 @@ The soil mechanics are importable directly:
 ...                    tool_friction_angle=0.26, adhesion=0.0, surcharge=0.0)
 >>> sand = soildoze.SoilMaterial.preset("sand")
 >>> sand.properties(0.5)["unit_weight"]  # N/m^3 at 50 % relative density  # doctest: +SKIP
+
+Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (heightfield
+soil with a surcharge pile) and ``SoilDozeParticles-v0`` (the disturbed soil as
+particles): ``gymnasium.make("SoilDoze-v0")``.
 """
+
+import gymnasium as _gym
 
 from soildoze._core import (
     BladeRig,
@@ -16,6 +22,7 @@ from soildoze._core import (
     InvalidArgument,
     MaterialError,
     SceneError,
+    Sim,
     SoilDozeError,
     SoilMaterial,
     __version__,
@@ -25,13 +32,28 @@ from soildoze._core import (
 )
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
 
+#: Registered env ids and their scenes. The TimeLimit is twice the steps the lane takes
+#: at the commanded speed (16 m at 0.8 m/s, 15 steps/s: 300).
+ENV_IDS = {"SoilDoze-v0": "soildoze_v0", "SoilDozeParticles-v0": "soildoze_particles_v0"}
+
+for _id, _scene in ENV_IDS.items():
+    if _id not in _gym.registry:
+        _gym.register(
+            id=_id,
+            entry_point="soildoze.env:SoilDozeEnv",
+            kwargs={"scene": _scene},
+            max_episode_steps=600,
+        )
+
 __all__ = [
+    "ENV_IDS",
     "FEE_OUTPUT_KEYS",
     "BladeRig",
     "InvalidAction",
     "InvalidArgument",
     "MaterialError",
     "SceneError",
+    "Sim",
     "SoilDozeError",
     "SoilMaterial",
     "__version__",

@@ -12,6 +12,7 @@ pub mod rig;
 pub mod rng;
 pub mod scene;
 pub mod soil;
+pub mod task;
 pub mod terrain;
 pub mod tool;
 pub mod world;

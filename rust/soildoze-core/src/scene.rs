@@ -207,6 +207,9 @@ pub struct Scene {
     /// Soil particles, on when present: carved soil becomes particles instead of the pile.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub particles: Option<crate::particles::ParticlesConfig>,
+    /// The grading task (`SoilDoze-v0`), when the scene is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<crate::task::TaskConfig>,
 }
 
 /// An override's value, as Python or a command line gives it.

@@ -610,6 +610,14 @@ impl SoilWorld {
         self.prev_pose = None;
     }
 
+    /// The top layer's material index and properties at world (x, y), if on the grid.
+    pub fn soil_at(&self, x: f64, y: f64) -> Option<(usize, crate::soil::SoilProperties)> {
+        let (ix, iy) = self.grid.cell_at(x, y)?;
+        let l = self.grid.top(self.grid.index(ix, iy))?;
+        let m = l.material as usize;
+        Some((m, self.materials[m].material.properties(l.void_ratio)))
+    }
+
     /// Ground-truth maps of the top layer's properties.
     pub fn property_maps(&self) -> PropertyMaps {
         let n = self.grid.nx() * self.grid.ny();

@@ -9,6 +9,7 @@ use soildoze_core::SimError;
 
 mod errors;
 mod rig;
+mod sim;
 
 /// The physical domain of each `fee` argument: (name, lower, upper, inclusive bounds, text).
 const FEE_DOMAIN: [(&str, f64, f64, bool, &str); 9] = [
@@ -369,6 +370,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(asset_paths, m)?)?;
     m.add_class::<PySoilMaterial>()?;
     m.add_class::<rig::PyBladeRig>()?;
+    m.add_class::<sim::PySim>()?;
     m.add_function(wrap_pyfunction!(rig::scenes, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -1,0 +1,146 @@
+"""SoilDoze-v0 as a Gymnasium env: the checker, determinism, bad actions, rendering."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import soildoze
+
+IDS = list(soildoze.ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_checker_passes_with_warnings_as_errors(env_id: str) -> None:
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_reward_terms_sum_to_the_reward_and_the_ledger_holds() -> None:
+    env = gym.make("SoilDoze-v0")
+    _, info = env.reset(seed=3)
+    total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        terms = info["reward_progress"] + info["reward_stall"] + info["reward_effort"]
+        assert reward == pytest.approx(terms, abs=1e-12)
+        assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+        total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+        # Solids are conserved to round-off of summing ~10^4 cells.
+        assert total == pytest.approx(total0, rel=1e-9)
+        if terminated or truncated:
+            break
+
+
+def test_grading_down_to_target_beats_riding_above_it() -> None:
+    """Holding the edge at the target grade removes error; riding 0.1 m above does not."""
+
+    def run(policy_depth: float) -> float:
+        env = gym.make("SoilDoze-v0")
+        obs, _ = env.reset(seed=1)
+        ret = 0.0
+        for _ in range(1000):
+            above_target = obs[128 + 1]
+            # Proportional lift-rate control of the edge height over the target.
+            act = np.clip([-(above_target - policy_depth) / 0.1, 0.0], -1, 1).astype(np.float32)
+            obs, r, term, trunc, _ = env.step(act)
+            ret += float(r)
+            if term or trunc:
+                break
+        return ret
+
+    assert run(0.0) > run(0.2) + 0.05
+
+
+def test_bad_actions_raise_and_leave_the_state_unchanged() -> None:
+    env = gym.make("SoilDoze-v0").unwrapped
+    env.reset(seed=0)
+    before = env.sim.heights.copy()
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [0.0, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="action"):
+            env.step(np.asarray(bad, dtype=np.float32))
+        with pytest.raises(soildoze.InvalidAction):
+            env.step(np.asarray(bad, dtype=np.float32))
+    np.testing.assert_array_equal(env.sim.heights, before)
+    # Out-of-range values are clipped, not refused.
+    env.step(np.asarray([5.0, -5.0], dtype=np.float32))
+
+
+def test_overrides_and_bad_kwargs() -> None:
+    env = gym.make("SoilDoze-v0", soil="sand", cell_size_m=0.2)
+    _, info = env.reset(seed=0)
+    assert info["soil_material"].lower() == "sand"
+    assert env.unwrapped.sim.heights.shape == (20, 100)
+    with pytest.raises(soildoze.SceneError, match="cell_size_m"):
+        gym.make("SoilDoze-v0", cell_size_m=-1.0)
+    with pytest.raises(ValueError, match="render_mode"):
+        gym.make("SoilDoze-v0", render_mode="bogus")
+
+
+def _rollout(seed: int) -> str:
+    env = gym.make("SoilDoze-v0")
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    digest = [obs.tobytes().hex()]
+    for _ in range(50):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        digest.append(obs.tobytes().hex() + repr(float(r)) + repr(info["blade_force_n"]))
+    return json.dumps(digest)
+
+
+def test_same_seed_same_bytes_in_two_processes_and_seeds_differ() -> None:
+    code = "import sys; sys.path[:0] = [%r]; from test_env import _rollout; print(_rollout(7))"
+    here = __file__.rsplit("/", 1)[0]
+    outs = [
+        subprocess.run(
+            [sys.executable, "-c", code % here], capture_output=True, text=True, check=True
+        ).stdout
+        for _ in range(2)
+    ]
+    assert outs[0] == outs[1] == _rollout(7) + "\n"
+    assert _rollout(8) != _rollout(7)
+
+
+def test_rgb_frame_is_not_blank() -> None:
+    env = gym.make("SoilDoze-v0", render_mode="rgb_array")
+    env.reset(seed=2)
+    for _ in range(30):
+        env.step(np.asarray([-1.0, 0.0], dtype=np.float32))
+    frame = env.render()
+    assert frame.shape == (200, 480, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100
+
+
+@pytest.mark.parametrize("scene", [s for s in soildoze.scenes()])
+def test_every_scene_steps_finite_without_ledger_drift(scene: str) -> None:
+    """Every scene in envs/: grading scenes through the env, the others through the rig."""
+    if scene.startswith("soildoze"):
+        env = gym.make("SoilDoze-v0", scene=scene)
+        _, info = env.reset(seed=5)
+        total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+        rng = np.random.default_rng(5)
+        for _ in range(60):
+            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            assert np.all(np.isfinite(obs)) and np.isfinite(r)
+            assert np.all(np.isfinite(info["blade_force_n"]))
+        total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+        assert total == pytest.approx(total0, rel=1e-9)
+    else:
+        rig = soildoze.BladeRig(scene)
+        before = rig.ledger()
+        out = rig.run(depth=0.1, speed=0.5, duration=1.0)
+        assert np.all(np.isfinite(out["fx"])) and np.all(np.isfinite(out["fz"]))
+        after = rig.ledger()
+        assert after["total"] == pytest.approx(before["total"], rel=1e-9)
