@@ -23,6 +23,7 @@ from soildoze._core import (
     MaterialError,
     SceneError,
     Sim,
+    SimBatch,
     SoilDozeError,
     SoilMaterial,
     __version__,
@@ -30,7 +31,10 @@ from soildoze._core import (
     asset_paths,
     scenes,
 )
+from soildoze.baseline import grade_controller
+from soildoze.env import SoilDozeEnv
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
+from soildoze.vector import SoilDozeVectorEnv
 
 #: Registered env ids and their scenes. The TimeLimit is twice the steps the lane takes
 #: at the commanded speed (16 m at 0.8 m/s, 15 steps/s: 300).
@@ -41,6 +45,7 @@ for _id, _scene in ENV_IDS.items():
         _gym.register(
             id=_id,
             entry_point="soildoze.env:SoilDozeEnv",
+            vector_entry_point="soildoze.vector:SoilDozeVectorEnv",
             kwargs={"scene": _scene},
             max_episode_steps=600,
         )
@@ -54,11 +59,15 @@ __all__ = [
     "MaterialError",
     "SceneError",
     "Sim",
+    "SimBatch",
     "SoilDozeError",
+    "SoilDozeEnv",
+    "SoilDozeVectorEnv",
     "SoilMaterial",
     "__version__",
     "asset",
     "asset_paths",
     "fee",
+    "grade_controller",
     "scenes",
 ]

@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 pub mod assets;
+pub mod batch;
 pub mod error;
 pub mod particles;
 pub mod render;

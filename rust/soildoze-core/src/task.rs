@@ -106,6 +106,8 @@ pub struct StepInfo {
     pub volume_error: f64,
     /// RMS height error to the target over the lane, m.
     pub rms_error: f64,
+    /// The soil ledger after the step.
+    pub ledger: Ledger,
 }
 
 /// One grading episode's state over a scene's soil world.
@@ -176,6 +178,7 @@ impl GradingTask {
         task.last.volume_error = task.error;
         task.last.rms_error = task.rms_error();
         task.last.speed = task.speed;
+        task.last.ledger = task.world.ledger();
         Ok(task)
     }
 
@@ -267,6 +270,7 @@ impl GradingTask {
             speed: self.speed,
             volume_error: error,
             rms_error: self.rms_error(),
+            ledger: self.world.ledger(),
         };
         self.last
     }

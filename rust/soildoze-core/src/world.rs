@@ -71,7 +71,7 @@ impl SceneMaterial {
 }
 
 /// The soil ledger: solid volume by where it is, m^3. `total` is constant over any run.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Ledger {
     /// Solids in the grid.
     pub grid: f64,

@@ -371,6 +371,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySoilMaterial>()?;
     m.add_class::<rig::PyBladeRig>()?;
     m.add_class::<sim::PySim>()?;
+    m.add_class::<sim::PySimBatch>()?;
     m.add_function(wrap_pyfunction!(rig::scenes, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -4,12 +4,14 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use numpy::{PyArray1, PyArray3};
+use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use soildoze_core::batch::TaskBatch;
 use soildoze_core::render::{render_top_down, Overlay, Polygon, Segment, Style, View};
 use soildoze_core::scene::Scene;
 use soildoze_core::task::{GradingTask, StepInfo, MAP_CLIP_M, PROPRIO_LEN};
+use soildoze_core::SimError;
 
 use crate::errors;
 use crate::rig::{load_scene, overrides_from};
@@ -52,7 +54,7 @@ fn info_dict<'py>(py: Python<'py>, task: &GradingTask, s: &StepInfo) -> PyResult
     d.set_item("speed_m_s", s.speed)?;
     d.set_item("volume_error_m3", s.volume_error)?;
     d.set_item("rms_error_m", s.rms_error)?;
-    let ledger = task.ledger();
+    let ledger = s.ledger;
     d.set_item("soil_solid_volume_m3", ledger.grid + ledger.pile + ledger.particles)?;
     d.set_item("spilled_solid_volume_m3", ledger.spilled)?;
     let edge = task.edge();
@@ -251,5 +253,136 @@ impl PySim {
         let arr = numpy::ndarray::Array2::from_shape_vec((g.ny(), g.nx()), g.surface().to_vec())
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
         Ok(numpy::PyArray2::from_owned_array(py, arr))
+    }
+}
+
+/// N grading episodes stepped in parallel in Rust (the native vector env's core).
+#[pyclass(name = "SimBatch", module = "soildoze")]
+pub struct PySimBatch {
+    batch: TaskBatch,
+}
+
+#[pymethods]
+impl PySimBatch {
+    /// `num_envs` episodes of `scene` on `num_threads` workers; episode `i` starts from
+    /// terrain seed `seed + i` until reset. Other arguments as for `Sim`.
+    #[new]
+    #[pyo3(signature = (scene = "soildoze_v0", num_envs = 1, num_threads = 1, soil = None, seed = 0, **overrides))]
+    fn new(
+        py: Python<'_>,
+        scene: &str,
+        num_envs: usize,
+        num_threads: usize,
+        soil: Option<&str>,
+        seed: u64,
+        overrides: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let ov = overrides_from(py, overrides)?;
+        let (scene, base_dir) = load_scene(py, scene, soil, &ov)?;
+        let batch =
+            guarded(py, "SimBatch", || TaskBatch::new(&scene, num_envs, seed, num_threads, base_dir))?
+                .map_err(|e| errors::to_py(py, e))?;
+        Ok(Self { batch })
+    }
+
+    /// Resets episode `i` with terrain seed `seeds[i]`; returns the observations (N, L).
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Vec<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let batch = &mut self.batch;
+        guarded(py, "reset", || batch.reset_all(&seeds))?.map_err(|e| errors::to_py(py, e))?;
+        self.observations(py)
+    }
+
+    /// Resets one episode with terrain seed `seed`.
+    fn reset_one(&mut self, py: Python<'_>, index: usize, seed: u64) -> PyResult<()> {
+        if index >= self.batch.tasks.len() {
+            let expected = format!("an index below {}", self.batch.tasks.len());
+            return Err(errors::to_py(py, SimError::invalid("index", &expected, index)));
+        }
+        let batch = &mut self.batch;
+        guarded(py, "reset_one", || batch.reset_one(index, seed))?.map_err(|e| errors::to_py(py, e))
+    }
+
+    /// Steps every episode under its row of `actions` (N, 2), in parallel. Returns
+    /// (observations (N, L) float32, rewards (N,), terminated (N,), info: dict of arrays).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+    )> {
+        let t = errors::types(py)?;
+        let n = self.batch.tasks.len();
+        let a = actions.as_array();
+        if a.shape() != [n, 2] {
+            return Err(errors::raise(
+                py,
+                &t.invalid_action,
+                format!("actions: expected shape ({n}, 2), got {:?}", a.shape()),
+            ));
+        }
+        if let Some(v) = a.iter().find(|v| !v.is_finite()) {
+            return Err(errors::raise(
+                py,
+                &t.invalid_action,
+                format!("actions: expected finite values, got {v}"),
+            ));
+        }
+        let acts: Vec<[f64; 2]> = a.outer_iter().map(|r| [r[0], r[1]]).collect();
+        let len = self.batch.tasks[0].observation_len();
+        let mut obs = vec![0.0; n * len];
+        let batch = &mut self.batch;
+        let infos = guarded(py, "step", || batch.step(&acts, &mut obs))?;
+        let d = PyDict::new(py);
+        let col = |f: &dyn Fn(&StepInfo) -> f64| PyArray1::from_vec(py, infos.iter().map(f).collect());
+        d.set_item("reward_progress", col(&|s| s.reward.progress))?;
+        d.set_item("reward_stall", col(&|s| s.reward.stall))?;
+        d.set_item("reward_effort", col(&|s| s.reward.effort))?;
+        d.set_item("volume_error_m3", col(&|s| s.volume_error))?;
+        d.set_item("rms_error_m", col(&|s| s.rms_error))?;
+        d.set_item("speed_m_s", col(&|s| s.speed))?;
+        let ledgers: Vec<_> = infos.iter().map(|s| s.ledger).collect();
+        d.set_item(
+            "soil_solid_volume_m3",
+            PyArray1::from_vec(py, ledgers.iter().map(|l| l.grid + l.pile + l.particles).collect()),
+        )?;
+        d.set_item(
+            "spilled_solid_volume_m3",
+            PyArray1::from_vec(py, ledgers.iter().map(|l| l.spilled).collect()),
+        )?;
+        let rewards = PyArray1::from_vec(py, infos.iter().map(|s| s.reward.total()).collect());
+        let terminated = PyArray1::from_vec(py, infos.iter().map(|s| s.terminated).collect());
+        let obs =
+            numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
+                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+        Ok((PyArray2::from_owned_array(py, obs), rewards, terminated, d))
+    }
+
+    /// The observations now, (N, L) float32.
+    fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.batch.tasks.len();
+        let len = self.batch.tasks[0].observation_len();
+        let mut obs = vec![0.0; n * len];
+        self.batch.observe(&mut obs);
+        let obs =
+            numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
+                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+        Ok(PyArray2::from_owned_array(py, obs))
+    }
+
+    /// Episodes in the batch.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.tasks.len()
+    }
+
+    /// Worker threads.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.batch.threads()
     }
 }

@@ -1,0 +1,33 @@
+"""A scripted grading controller: the bar a learned SoilDoze-v0 policy has to approach."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: Index of the proprioception block in the observation (after the 16 x 8 height map).
+PROPRIO = 128
+
+
+def grade_controller(
+    obs: NDArray[np.float32], gain_m: float = 0.1, pitch_gain_rad: float = 0.2
+) -> NDArray[np.float32]:
+    """Holds the cutting edge at the target grade and the blade level.
+
+    A proportional law on what a machine senses: the lift rate command is the edge's
+    height above the target over ``gain_m`` (full rate at ``gain_m`` off grade), and the
+    pitch rate command brings the pitch back to zero. It works on a single observation
+    or a batch (``(..., 137)``).
+
+    Args:
+        obs: SoilDoze-v0 observation(s).
+        gain_m: edge height error, m, that commands the full lift rate.
+        pitch_gain_rad: pitch error, rad, that commands the full pitch rate.
+
+    Returns:
+        The action(s), ``(..., 2)`` float32 in [-1, 1].
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    lift = -o[..., PROPRIO + 1] / gain_m
+    pitch = -o[..., PROPRIO + 2] / pitch_gain_rad
+    return np.clip(np.stack([lift, pitch], axis=-1), -1.0, 1.0).astype(np.float32)

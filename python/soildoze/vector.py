@@ -1,0 +1,118 @@
+"""The native vector env of SoilDoze: N episodes stepped in parallel in Rust."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
+
+from soildoze._core import InvalidAction, SimBatch
+
+
+_VectorStep = tuple[
+    NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+]
+
+
+class SoilDozeVectorEnv(VectorEnv):
+    """``num_envs`` SoilDoze episodes stepped together by a pool of Rust threads.
+
+    Made by ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
+    Sub-env ``i`` behaves exactly as ``gymnasium.make(id)`` reset with ``seed + i``: the
+    same per-env random stream draws each episode's terrain, and the same core code steps
+    it. Autoreset is ``NEXT_STEP`` (Gymnasium's default): the step after an episode ends
+    resets that sub-env, ignoring its action, and returns its first observation with
+    reward 0. Truncation after ``max_episode_steps`` (the registration's, 600) is counted
+    here, as the single env's ``TimeLimit`` does.
+
+    Args:
+        scene: scene name or path (as for the single env).
+        num_envs: number of sub-envs.
+        num_threads: Rust worker threads (default: one per CPU, at most ``num_envs``).
+        max_episode_steps: steps after which an episode is truncated.
+        soil: a preset or material file for every stratum.
+        render_mode: only ``None`` (render a single env instead).
+        **overrides: scene values, as for the single env.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        scene: str = "soildoze_v0",
+        num_envs: int = 1,
+        num_threads: int | None = None,
+        max_episode_steps: int = 600,
+        soil: str | None = None,
+        render_mode: str | None = None,
+        **overrides: float | int | bool | str,
+    ) -> None:
+        """Builds the batch; see the class docstring."""
+        if render_mode is not None:
+            raise ValueError(f"render_mode: expected None for the vector env, got {render_mode!r}")
+        threads = num_threads if num_threads is not None else min(num_envs, os.cpu_count() or 1)
+        self._batch = SimBatch(scene, num_envs, threads, soil, 0, **overrides)
+        self.num_envs = num_envs
+        single = gym.make("SoilDoze-v0", scene=scene, soil=soil, **overrides)
+        self.single_observation_space = single.observation_space
+        self.single_action_space = single.action_space
+        single.close()
+        batch_space = gym.vector.utils.batch_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = None
+        self._max_steps = max_episode_steps
+        self._elapsed = np.zeros(num_envs, dtype=np.int64)
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
+
+    @property
+    def num_threads(self) -> int:
+        """Rust worker threads."""
+        return int(self._batch.num_threads)
+
+    def _episode_seed(self, i: int) -> int:
+        return int(self._rngs[i].integers(0, 2**63 - 1))
+
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Resets every sub-env; ``seed`` is an int (sub-env i gets ``seed + i``) or a list."""
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        obs = self._batch.reset([self._episode_seed(i) for i in range(self.num_envs)])
+        self._elapsed[:] = 0
+        self._needs_reset[:] = False
+        return obs, {}
+
+    def step(self, actions: NDArray[np.float32]) -> _VectorStep:
+        """Steps every sub-env (or resets those whose episode ended in the last step)."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise InvalidAction(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidAction("actions: expected finite values, got NaN or infinity")
+        obs, rewards, terminated, info = self._batch.step(a)
+        self._elapsed += 1
+        truncated = self._elapsed >= self._max_steps
+        # NEXT_STEP autoreset: sub-envs that ended last step start again now, their step
+        # this time discarded (the core stepped them; the reset replaces that state).
+        resetting = np.flatnonzero(self._needs_reset)
+        for i in resetting:
+            self._batch.reset_one(int(i), self._episode_seed(int(i)))
+        if len(resetting):
+            obs = self._batch.observations()
+            rewards[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            self._elapsed[resetting] = 0
+        self._needs_reset = terminated | truncated
+        return obs, rewards, terminated, truncated, info

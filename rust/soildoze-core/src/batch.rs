@@ -1,0 +1,114 @@
+//! A batch of grading episodes stepped in parallel on a pool of worker threads (rayon),
+//! for the native vector env. Episode `i` of a batch reset with `seed` uses `seed + i`,
+//! and each episode is stepped by exactly the code a single env runs, so a batch's
+//! trajectories equal those of N single envs.
+
+use rayon::prelude::*;
+
+use crate::error::{SimError, SimResult};
+use crate::scene::Scene;
+use crate::task::{GradingTask, StepInfo};
+
+/// N grading episodes of one scene.
+pub struct TaskBatch {
+    scene: Scene,
+    base_dir: Option<std::path::PathBuf>,
+    /// The episodes.
+    pub tasks: Vec<GradingTask>,
+    /// The seed each episode was last reset with.
+    pub seeds: Vec<u64>,
+    pool: rayon::ThreadPool,
+}
+
+impl std::fmt::Debug for TaskBatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TaskBatch").field("n", &self.tasks.len()).field("threads", &self.threads()).finish()
+    }
+}
+
+impl TaskBatch {
+    /// `n` episodes of `scene` seeded `seed + i`, stepped on `threads` workers.
+    pub fn new(
+        scene: &Scene,
+        n: usize,
+        seed: u64,
+        threads: usize,
+        base_dir: Option<std::path::PathBuf>,
+    ) -> SimResult<Self> {
+        if n == 0 {
+            return Err(SimError::invalid("num_envs", "at least 1", "0"));
+        }
+        if threads == 0 {
+            return Err(SimError::invalid("num_threads", "at least 1", "0"));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| SimError::invalid("num_threads", "a thread pool that starts", e.to_string()))?;
+        let seeds: Vec<u64> = (0..n as u64).map(|i| seed.wrapping_add(i)).collect();
+        let tasks = pool.install(|| {
+            seeds
+                .par_iter()
+                .map(|&s| GradingTask::new(scene, s, base_dir.as_deref()))
+                .collect::<SimResult<Vec<_>>>()
+        })?;
+        Ok(Self { scene: scene.clone(), base_dir, tasks, seeds, pool })
+    }
+
+    /// Worker threads.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    /// Resets episode `i` with `seed`.
+    pub fn reset_one(&mut self, i: usize, seed: u64) -> SimResult<()> {
+        self.tasks[i] = GradingTask::new(&self.scene, seed, self.base_dir.as_deref())?;
+        self.seeds[i] = seed;
+        Ok(())
+    }
+
+    /// Resets every episode, `i` with `seeds[i]`, in parallel.
+    pub fn reset_all(&mut self, seeds: &[u64]) -> SimResult<()> {
+        if seeds.len() != self.tasks.len() {
+            return Err(SimError::invalid(
+                "seeds",
+                &format!("{} seeds, one per episode", self.tasks.len()),
+                seeds.len().to_string(),
+            ));
+        }
+        let (scene, base) = (&self.scene, self.base_dir.as_deref());
+        let tasks = self.pool.install(|| {
+            seeds.par_iter().map(|&s| GradingTask::new(scene, s, base)).collect::<SimResult<Vec<_>>>()
+        })?;
+        self.tasks = tasks;
+        self.seeds = seeds.to_vec();
+        Ok(())
+    }
+
+    /// Steps episode `i` under `actions[i]`, all in parallel; writes each observation into
+    /// its row of `obs` (row-major, `n x observation_len`).
+    pub fn step(&mut self, actions: &[[f64; 2]], obs: &mut [f64]) -> Vec<StepInfo> {
+        let len = self.tasks.first().map_or(0, GradingTask::observation_len);
+        let tasks = &mut self.tasks;
+        self.pool.install(|| {
+            tasks
+                .par_iter_mut()
+                .zip(actions.par_iter())
+                .zip(obs.par_chunks_mut(len))
+                .map(|((t, a), out)| {
+                    let info = t.step(*a);
+                    t.observe(out);
+                    info
+                })
+                .collect()
+        })
+    }
+
+    /// Writes every observation into `obs`.
+    pub fn observe(&self, obs: &mut [f64]) {
+        let len = self.tasks.first().map_or(0, GradingTask::observation_len);
+        for (t, out) in self.tasks.iter().zip(obs.chunks_mut(len)) {
+            t.observe(out);
+        }
+    }
+}

@@ -1,0 +1,71 @@
+"""The native vector env: spaces, autoreset, equality with single envs, bad actions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import soildoze
+from soildoze.baseline import grade_controller
+
+
+def test_make_vec_gives_the_native_env_with_next_step_autoreset() -> None:
+    venv = gym.make_vec("SoilDoze-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    assert type(venv).__name__ == "SoilDozeVectorEnv"
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (3, 137) and obs.dtype == np.float32
+    assert venv.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_trajectories_equal_single_envs_seeded_seed_plus_i_through_autoresets(threads: int) -> None:
+    n, seed = 3, 21
+    venv = soildoze.SoilDozeVectorEnv(num_envs=n, num_threads=threads)
+    obs, _ = venv.reset(seed=seed)
+    singles = [gym.make("SoilDoze-v0") for _ in range(n)]
+    single_obs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    done = [False] * n
+    rng = np.random.default_rng(1)
+    # 300 steps cross the lane: 320 steps take every sub-env through one autoreset.
+    for _ in range(320):
+        actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        obs, rewards, term, trunc, _ = venv.step(actions)
+        for i, e in enumerate(singles):
+            if done[i]:
+                o, _ = e.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(actions[i])
+            done[i] = te or tr
+            np.testing.assert_array_equal(o, obs[i])
+            assert (r, te, tr) == (rewards[i], term[i], trunc[i])
+
+
+def test_vector_refuses_bad_actions() -> None:
+    venv = soildoze.SoilDozeVectorEnv(num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="actions"):
+        venv.step(np.zeros((3, 2), np.float32))
+    with pytest.raises(soildoze.InvalidAction):
+        venv.step(np.full((2, 2), np.nan, np.float32))
+
+
+def test_scripted_baseline_beats_random_on_every_seed() -> None:
+    env = gym.make("SoilDoze-v0")
+
+    def episode(seed: int, scripted: bool) -> float:
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        ret = 0.0
+        while True:
+            a = grade_controller(obs) if scripted else rng.uniform(-1, 1, 2).astype(np.float32)
+            obs, r, term, trunc, _ = env.step(a)
+            ret += float(r)
+            if term or trunc:
+                return ret
+
+    for seed in range(3):
+        assert episode(seed, True) > episode(seed, False) + 0.2
