@@ -13,7 +13,6 @@ from numpy.typing import NDArray
 
 from soildoze._core import InvalidAction, SimBatch
 
-
 _VectorStep = tuple[
     NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
 ]
