@@ -144,3 +144,12 @@ def test_every_scene_steps_finite_without_ledger_drift(scene: str) -> None:
         assert np.all(np.isfinite(out["fx"])) and np.all(np.isfinite(out["fz"]))
         after = rig.ledger()
         assert after["total"] == pytest.approx(before["total"], rel=1e-9)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_sb3_checker_passes_with_warnings_as_errors(env_id: str) -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(gym.make(env_id), warn=True)

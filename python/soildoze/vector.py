@@ -75,7 +75,18 @@ class SoilDozeVectorEnv(VectorEnv):
         """Rust worker threads."""
         return int(self._batch.num_threads)
 
-    def _episode_seed(self, i: int) -> int:
+    @property
+    def batch(self) -> SimBatch:
+        """The native batch (for adapters such as ``soildoze.sb3.NativeVecEnv``)."""
+        return self._batch
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Steps after which an episode is truncated."""
+        return self._max_steps
+
+    def episode_seed(self, i: int) -> int:
+        """Draws sub-env ``i``'s next terrain seed from its random stream."""
         return int(self._rngs[i].integers(0, 2**63 - 1))
 
     def reset(
@@ -87,7 +98,7 @@ class SoilDozeVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        obs = self._batch.reset([self._episode_seed(i) for i in range(self.num_envs)])
+        obs = self._batch.reset([self.episode_seed(i) for i in range(self.num_envs)])
         self._elapsed[:] = 0
         self._needs_reset[:] = False
         return obs, {}
@@ -106,7 +117,7 @@ class SoilDozeVectorEnv(VectorEnv):
         # this time discarded (the core stepped them; the reset replaces that state).
         resetting = np.flatnonzero(self._needs_reset)
         for i in resetting:
-            self._batch.reset_one(int(i), self._episode_seed(int(i)))
+            self._batch.reset_one(int(i), self.episode_seed(int(i)))
         if len(resetting):
             obs = self._batch.observations()
             rewards[resetting] = 0.0

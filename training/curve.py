@@ -1,0 +1,61 @@
+"""Plot PPO's learning curve from run folders beside the random and scripted baselines.
+
+``python training/curve.py runs/ppo_SoilDoze-v0_* --out learning_curve.png``
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from evaluate import evaluate, load_policy  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line entry point."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", type=Path)
+    p.add_argument("--env", default="SoilDoze-v0")
+    p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--out", type=Path, default=Path("learning_curve.png"))
+    args = p.parse_args(argv)
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    curves = []
+    for run in args.runs:
+        data = np.load(run / "evaluations.npz")
+        steps, mean = data["timesteps"], data["results"].mean(axis=1)
+        curves.append((steps, mean))
+        ax.plot(steps, mean, color="tab:blue", alpha=0.35, lw=1)
+    n = min(len(c[0]) for c in curves)
+    ax.plot(
+        curves[0][0][:n],
+        np.mean([c[1][:n] for c in curves], axis=0),
+        color="tab:blue",
+        lw=2,
+        label=f"PPO, mean of {len(curves)} seeds",
+    )
+    for name, color in (("scripted", "tab:green"), ("random", "tab:red")):
+        ret = np.mean(
+            [
+                r["return"]
+                for r in evaluate(load_policy(name, None, 0), args.env, args.episodes, 10_000)
+            ]
+        )
+        ax.axhline(ret, color=color, ls="--", label=f"{name} ({ret:.2f})")
+        print(f"{name}: mean return {ret:.3f}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean evaluation return")
+    ax.set_title(args.env)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,117 @@
+"""Evaluate a saved model, the scripted baseline or random actions on a SoilDoze env.
+
+``python training/evaluate.py runs/ppo_SoilDoze-v0_1/model.zip --episodes 10 --gif out.gif``
+``python training/evaluate.py scripted`` / ``python training/evaluate.py random``
+
+Prints a table over N seeded episodes (seeds ``--seed`` to ``--seed + N - 1``) of the
+return, the final RMS grade error over the lane, the volume of soil moved to grade (the
+reduction of the volume error) and the stalled steps, and writes an animation of the
+first episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+import soildoze
+
+Policy = Callable[[NDArray[np.float32]], NDArray[np.float32]]
+
+
+def load_policy(spec: str, env: gym.Env, seed: int) -> Policy:
+    """``scripted``, ``random`` or the path of an SB3 model (PPO or SAC)."""
+    if spec == "scripted":
+        return soildoze.grade_controller
+    if spec == "random":
+        rng = np.random.default_rng(seed)
+        return lambda obs: rng.uniform(-1, 1, 2).astype(np.float32)
+    path = Path(spec)
+    if not path.exists():
+        raise SystemExit(f"policy: expected 'scripted', 'random' or a model file, got {spec!r}")
+    from stable_baselines3 import PPO, SAC  # noqa: PLC0415 (train extra)
+
+    for cls in (PPO, SAC):
+        try:
+            model = cls.load(path, device="cpu")
+            return lambda obs: model.predict(obs, deterministic=True)[0]
+        except (KeyError, ValueError, TypeError):
+            continue
+    raise SystemExit(f"policy: {spec} is neither a PPO nor a SAC model")
+
+
+def evaluate(
+    policy: Policy, env_id: str, episodes: int, seed: int, gif: Path | None = None
+) -> list[dict[str, float]]:
+    """Runs the episodes; returns one row per episode."""
+    env = gym.make(env_id, render_mode="rgb_array" if gif else None)
+    rows = []
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k)
+        error0 = info["volume_error_m3"]
+        ret, stalls, frames = 0.0, 0, []
+        while True:
+            obs, r, term, trunc, info = env.step(policy(obs))
+            ret += float(r)
+            stalls += int(info["stalled"])
+            if gif and k == 0 and len(frames) < 400:
+                frames.append(env.render())
+            if term or trunc:
+                break
+        rows.append(
+            {
+                "seed": seed + k,
+                "return": ret,
+                "rms_error_m": info["rms_error_m"],
+                "moved_m3": error0 - info["volume_error_m3"],
+                "stalled_steps": stalls,
+            }
+        )
+        if frames:
+            import imageio.v2 as imageio  # noqa: PLC0415 (train extra)
+
+            imageio.mimsave(gif, frames[::2], duration=2 / env.metadata["render_fps"], loop=0)
+    env.close()
+    return rows
+
+
+def print_table(name: str, rows: list[dict[str, float]]) -> None:
+    """A Markdown table of the rows and their mean."""
+    print(f"{name}:")
+    print("| seed | return | final RMS grade error (m) | volume to grade (m^3) | stalled steps |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['seed']} | {r['return']:.3f} | {r['rms_error_m']:.4f} | {r['moved_m3']:.3f} "
+            f"| {r['stalled_steps']} |"
+        )
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k != "seed"}
+    print(
+        f"| mean | {mean['return']:.3f} | {mean['rms_error_m']:.4f} | {mean['moved_m3']:.3f} "
+        f"| {mean['stalled_steps']:.1f} |"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line entry point."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("policy", help="'scripted', 'random' or a model .zip")
+    p.add_argument("--env", default="SoilDoze-v0", choices=sorted(soildoze.ENV_IDS))
+    p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--gif", type=Path, default=None, help="write an animation of episode 1")
+    args = p.parse_args(argv)
+    env = gym.make(args.env)
+    rows = evaluate(
+        load_policy(args.policy, env, args.seed), args.env, args.episodes, args.seed, args.gif
+    )
+    print_table(args.policy, rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,25 @@
+# PPO hyperparameters per env id (rl-zoo style). A missing id is an error.
+SoilDoze-v0:
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-0.5)"
+SoilDozeParticles-v0:
+  n_envs: 2
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 128
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-0.5)"

@@ -1,0 +1,137 @@
+"""Train PPO (default) or SAC on a SoilDoze env with the native vector env.
+
+``python training/train.py --env SoilDoze-v0 --algo ppo --timesteps 200000 --seed 0``
+
+Hyperparameters come from ``training/hyperparams/<algo>.yml``, keyed by env id (a missing
+id is an error). Each run gets its own numbered folder under ``--log-dir`` with its config
+frozen (``config.yml``), TensorBoard logs, checkpoints, the evaluation log of an
+``EvalCallback`` on a separate env (``evaluations.npz``) and the final model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import yaml
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+
+import soildoze
+from soildoze.sb3 import NativeVecEnv
+
+ALGOS = {"ppo": PPO, "sac": SAC}
+HERE = Path(__file__).resolve().parent
+
+
+def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
+    """The hyperparameters of ``algo`` for ``env_id`` from its YAML file."""
+    path = HERE / "hyperparams" / f"{algo}.yml"
+    table = yaml.safe_load(path.read_text())
+    if env_id not in table:
+        raise SystemExit(f"{path}: no entry for env id {env_id!r}; expected one of {sorted(table)}")
+    params = dict(table[env_id])
+    if "policy_kwargs" in params and isinstance(params["policy_kwargs"], str):
+        # "dict(net_arch=[...])" as rl-zoo writes it, parsed without eval.
+        call = ast.parse(params["policy_kwargs"], mode="eval").body
+        if not (isinstance(call, ast.Call) and getattr(call.func, "id", "") == "dict"):
+            raise SystemExit(
+                f"{path}: policy_kwargs: expected dict(...), got {params['policy_kwargs']}"
+            )
+        params["policy_kwargs"] = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
+    return params
+
+
+def next_run_dir(log_dir: Path, algo: str, env_id: str) -> Path:
+    """``log_dir/<algo>_<env>_<n>``, n one more than the highest there."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    prefix = f"{algo}_{env_id}_"
+    taken = [
+        int(p.name[len(prefix) :])
+        for p in log_dir.glob(prefix + "*")
+        if p.name[len(prefix) :].isdigit()
+    ]
+    run = log_dir / f"{prefix}{max(taken, default=0) + 1}"
+    run.mkdir()
+    return run
+
+
+def make_vec(env_id: str, n_envs: int, seed: int) -> VecEnv:
+    """The native vector env behind SB3's VecEnv interface, with episode statistics."""
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+    return VecMonitor(NativeVecEnv(venv, seed=seed))
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """Trains and returns the run folder."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="SoilDoze-v0", choices=sorted(soildoze.ENV_IDS))
+    p.add_argument("--algo", default="ppo", choices=sorted(ALGOS))
+    p.add_argument("--timesteps", type=int, default=200_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=None, help="override the YAML's n_envs")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--log-dir", type=Path, default=Path("runs"))
+    p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    params = load_hyperparams(args.algo, args.env)
+    n_envs = args.n_envs or int(params.pop("n_envs", 1))
+    params.pop("n_envs", None)
+    policy = params.pop("policy", "MlpPolicy")
+    run = next_run_dir(args.log_dir, args.algo, args.env)
+    frozen = {
+        "env": args.env,
+        "algo": args.algo,
+        "timesteps": args.timesteps,
+        "seed": args.seed,
+        "n_envs": n_envs,
+        "device": args.device,
+        "policy": policy,
+        "hyperparams": params,
+        "argv": sys.argv if argv is None else argv,
+        "soildoze": soildoze.__version__,
+    }
+    (run / "config.yml").write_text(yaml.safe_dump(json.loads(json.dumps(frozen, default=str))))
+    env = make_vec(args.env, n_envs, args.seed)
+    eval_env = make_vec(args.env, 1, args.seed + 10_000)
+    model = ALGOS[args.algo](
+        policy,
+        env,
+        seed=args.seed,
+        device=args.device,
+        tensorboard_log=str(run / "tb"),
+        verbose=0,
+        **params,
+    )
+    per_call = max(args.eval_freq // n_envs, 1)
+    callbacks = [
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=per_call,
+            log_path=str(run),
+            best_model_save_path=str(run),
+            deterministic=True,
+        ),
+        CheckpointCallback(save_freq=max(5 * per_call, 1), save_path=str(run / "checkpoints")),
+    ]
+    start = time.perf_counter()
+    model.learn(args.timesteps, callback=callbacks, progress_bar=not args.no_progress)
+    wall = time.perf_counter() - start
+    model.save(run / "model")
+    (run / "wall_time_s.txt").write_text(f"{wall:.1f}\n")
+    print(f"trained {args.timesteps} steps in {wall:.0f} s: {run}")
+    return run
+
+
+if __name__ == "__main__":
+    main()
