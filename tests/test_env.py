@@ -119,7 +119,7 @@ def test_rgb_frame_is_not_blank() -> None:
     for _ in range(30):
         env.step(np.asarray([-1.0, 0.0], dtype=np.float32))
     frame = env.render()
-    assert frame.shape == (200, 480, 3) and frame.dtype == np.uint8
+    assert frame.shape == (128, 640, 3) and frame.dtype == np.uint8
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100
 
 

@@ -22,7 +22,7 @@ import gymnasium as gym
 import yaml
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import soildoze
 from soildoze.sb3 import NativeVecEnv
@@ -87,6 +87,9 @@ def main(argv: list[str] | None = None) -> Path:
     n_envs = args.n_envs or int(params.pop("n_envs", 1))
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
+    # The progress reward is a few thousandths per step: scale it by its running return
+    # (rl-zoo's `normalize`); observations are already in metres within +-2.
+    normalize_reward = bool(params.pop("normalize_reward", False))
     run = next_run_dir(args.log_dir, args.algo, args.env)
     frozen = {
         "env": args.env,
@@ -102,6 +105,8 @@ def main(argv: list[str] | None = None) -> Path:
     }
     (run / "config.yml").write_text(yaml.safe_dump(json.loads(json.dumps(frozen, default=str))))
     env = make_vec(args.env, n_envs, args.seed)
+    if normalize_reward:
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=params.get("gamma", 0.99))
     eval_env = make_vec(args.env, 1, args.seed + 10_000)
     model = ALGOS[args.algo](
         policy,

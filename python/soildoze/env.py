@@ -83,8 +83,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         scene: str = "soildoze_v0",
         soil: str | None = None,
         render_mode: str | None = None,
-        render_width: int = 480,
-        render_height: int = 200,
+        render_width: int = 640,
+        render_height: int = 128,
         **overrides: float | int | bool | str,
     ) -> None:
         """Builds the env; see the class docstring for the arguments."""

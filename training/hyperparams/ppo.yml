@@ -2,6 +2,7 @@
 SoilDoze-v0:
   n_envs: 8
   policy: MlpPolicy
+  normalize_reward: true
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -14,6 +15,7 @@ SoilDoze-v0:
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy
+  normalize_reward: true
   n_steps: 256
   batch_size: 128
   n_epochs: 10

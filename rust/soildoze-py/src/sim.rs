@@ -165,7 +165,7 @@ impl PySim {
 
     /// A top-down frame (height, width, 3) uint8: terrain shaded and coloured by cut (red)
     /// and fill (blue) against the target, the carrier, the blade, particles.
-    #[pyo3(signature = (width = 480, height = 200))]
+    #[pyo3(signature = (width = 640, height = 128))]
     fn render<'py>(
         &self,
         py: Python<'py>,
