@@ -108,6 +108,9 @@ def main(argv: list[str] | None = None) -> Path:
     if normalize_reward:
         env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=params.get("gamma", 0.99))
     eval_env = make_vec(args.env, 1, args.seed + 10_000)
+    if normalize_reward:
+        # EvalCallback syncs statistics between like-wrapped envs; it reports raw returns.
+        eval_env = VecNormalize(eval_env, norm_obs=False, norm_reward=False, training=False)
     model = ALGOS[args.algo](
         policy,
         env,

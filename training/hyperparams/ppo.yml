@@ -7,11 +7,11 @@ SoilDoze-v0:
   batch_size: 256
   n_epochs: 10
   learning_rate: 3.0e-4
-  gamma: 0.995
+  gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-0.5)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy
@@ -24,4 +24,4 @@ SoilDozeParticles-v0:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-0.5)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
