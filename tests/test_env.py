@@ -153,3 +153,11 @@ def test_sb3_checker_passes_with_warnings_as_errors(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_check_env(gym.make(env_id), warn=True)
+
+
+def test_random_soils_draw_a_preset_per_episode_from_the_seed() -> None:
+    env = gym.make("SoilDoze-v0", **{"task.random_soils": "sand,clay,gravel"})
+    drawn = {env.reset(seed=s)[1]["soil_material"].lower() for s in range(12)}
+    assert drawn <= {"sand", "clay", "gravel"} and len(drawn) >= 2
+    again = [env.reset(seed=s)[1]["soil_material"] for s in (3, 3)]
+    assert again[0] == again[1]

@@ -64,7 +64,9 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``scene`` a name in ``envs/`` or a path to a scene TOML; ``soil`` a preset (``sand``,
     ``loam``, ``clay``, ``gravel``) or material file for every stratum; any other keyword
     overrides a scene value by key or dotted path (``cell_size_m=0.05``,
-    ``particles=True``, ``erosion=True``, ``task.speed_m_s=1.0``).
+    ``particles=True``, ``erosion=True``, ``task.speed_m_s=1.0``);
+    ``**{"task.random_soils": "sand,loam,clay"}`` draws each episode's soil from the
+    presets by its seed.
 
     ## Info
     ``reward_*``; ``blade_force_n`` (tool on soil, world, N); ``soil_solid_volume_m3``

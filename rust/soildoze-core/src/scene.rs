@@ -512,6 +512,14 @@ fn apply_override(table: &mut toml::Table, key: &str, value: &OverrideValue) -> 
             // Integers where floats are expected are fine; other type changes are refused.
             let new = match (old, new) {
                 (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                // A list of names given as one comma-separated string.
+                (toml::Value::Array(_), toml::Value::String(s)) => toml::Value::Array(
+                    s.split(',')
+                        .map(str::trim)
+                        .filter(|s| !s.is_empty())
+                        .map(|s| toml::Value::String(s.into()))
+                        .collect(),
+                ),
                 (o, n) if std::mem::discriminant(o) == std::mem::discriminant(&n) => n,
                 (o, n) => return Err(format!("expected a {}, got a {}", o.type_str(), n.type_str())),
             };

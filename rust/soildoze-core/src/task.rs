@@ -62,6 +62,11 @@ pub struct TaskConfig {
     pub map_spacing_m: f64,
     /// How far behind the edge the map starts, m.
     pub map_behind_m: f64,
+    /// Presets (or material files) from which each episode draws, by its seed, the soil
+    /// of every stratum; empty keeps the scene's strata. An override may give the list
+    /// as one comma-separated string (`random_soils="sand,clay"`).
+    #[serde(default)]
+    pub random_soils: Vec<String>,
 }
 
 /// Length of the proprioception vector (see [`GradingTask::observe`]).
@@ -139,7 +144,18 @@ impl GradingTask {
             message: "expected a [task] table for a grading scene, got none".into(),
         })?;
         validate(&config, &scene.name)?;
-        let world = SoilWorld::new(scene, seed, base_dir)?;
+        let world = if config.random_soils.is_empty() {
+            SoilWorld::new(scene, seed, base_dir)?
+        } else {
+            // A stream of its own, so the terrain of a seed is the same with or without.
+            let mut rng = crate::rng::Rng::new(seed).fork(0x50_11);
+            let pick = (rng.next_u64() % config.random_soils.len() as u64) as usize;
+            let mut scene = scene.clone();
+            for layer in &mut scene.soil.layers {
+                layer.material = config.random_soils[pick].clone();
+            }
+            SoilWorld::new(&scene, seed, base_dir)?
+        };
         let g = &world.grid;
         let half = 0.5 * world.blade.width;
         let lane: Vec<usize> = (0..g.ny())
