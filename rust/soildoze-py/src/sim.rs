@@ -256,6 +256,13 @@ impl PySim {
     }
 }
 
+/// `n` observations of `len` values, row-major, as an (n, len) float32 array.
+fn rows_f32(py: Python<'_>, n: usize, len: usize, obs: Vec<f64>) -> PyResult<Bound<'_, PyArray2<f32>>> {
+    let arr = numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(PyArray2::from_owned_array(py, arr))
+}
+
 /// N grading episodes stepped in parallel in Rust (the native vector env's core).
 #[pyclass(name = "SimBatch", module = "soildoze")]
 pub struct PySimBatch {
@@ -356,10 +363,7 @@ impl PySimBatch {
         )?;
         let rewards = PyArray1::from_vec(py, infos.iter().map(|s| s.reward.total()).collect());
         let terminated = PyArray1::from_vec(py, infos.iter().map(|s| s.terminated).collect());
-        let obs =
-            numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
-                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-        Ok((PyArray2::from_owned_array(py, obs), rewards, terminated, d))
+        Ok((rows_f32(py, n, len, obs)?, rewards, terminated, d))
     }
 
     /// The observations now, (N, L) float32.
@@ -368,10 +372,7 @@ impl PySimBatch {
         let len = self.batch.tasks[0].observation_len();
         let mut obs = vec![0.0; n * len];
         self.batch.observe(&mut obs);
-        let obs =
-            numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
-                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-        Ok(PyArray2::from_owned_array(py, obs))
+        rows_f32(py, n, len, obs)
     }
 
     /// Episodes in the batch.
