@@ -95,7 +95,6 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"render_mode: expected one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
-        self._scene, self._soil, self._overrides = scene, soil, dict(overrides)
         self._sim = Sim(scene, soil, 0, **overrides)
         self.render_mode = render_mode
         self._render_size = (render_width, render_height)

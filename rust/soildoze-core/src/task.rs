@@ -189,10 +189,11 @@ impl GradingTask {
             config,
             lane,
         };
-        task.error = task.volume_error();
-        task.initial_error = task.error.max(1e-9);
-        task.last.volume_error = task.error;
-        task.last.rms_error = task.rms_error();
+        let (volume, rms) = task.grade_errors();
+        task.error = volume;
+        task.initial_error = volume.max(1e-9);
+        task.last.volume_error = volume;
+        task.last.rms_error = rms;
         task.last.speed = task.speed;
         task.last.ledger = task.world.ledger();
         Ok(task)
@@ -207,18 +208,15 @@ impl GradingTask {
         }
     }
 
-    /// Volume error to the target over the lane, m^3.
-    pub fn volume_error(&self) -> f64 {
-        let a = self.world.grid.cell_area();
+    /// Volume error to the target over the lane (m^3, `sum |h - target| dA`) and RMS
+    /// height error (m), in one pass over the lane.
+    pub fn grade_errors(&self) -> (f64, f64) {
         let t = self.config.target_height_m;
-        self.lane.iter().map(|&i| (self.world.grid.height(i) - t).abs() * a).sum()
-    }
-
-    /// RMS height error to the target over the lane, m.
-    pub fn rms_error(&self) -> f64 {
-        let t = self.config.target_height_m;
-        let s: f64 = self.lane.iter().map(|&i| (self.world.grid.height(i) - t).powi(2)).sum();
-        (s / self.lane.len() as f64).sqrt()
+        let (abs, sq) = self.lane.iter().fold((0.0, 0.0), |(a, q), &i| {
+            let e = self.world.grid.height(i) - t;
+            (a + e.abs(), q + e * e)
+        });
+        (abs * self.world.grid.cell_area(), (sq / self.lane.len() as f64).sqrt())
     }
 
     /// The soil ledger.
@@ -235,7 +233,7 @@ impl GradingTask {
     /// Non-finite actions are the caller's to refuse (the binding raises).
     pub fn step(&mut self, action: [f64; 2]) -> StepInfo {
         let a = action.map(|v| if v.is_finite() { v.clamp(-1.0, 1.0) } else { 0.0 });
-        let c = self.config.clone();
+        let c = &self.config;
         let dt = self.dt;
         let mut stalled_steps = 0;
         let mut force = [0.0; 3];
@@ -268,7 +266,7 @@ impl GradingTask {
             self.edge = [self.edge[0] + self.speed * dt, self.edge[1], z];
             self.pitch = pitch;
         }
-        let error = self.volume_error();
+        let (error, rms) = self.grade_errors();
         let stalled = stalled_steps * 2 > c.frame_skip;
         self.stall_run = if stalled { self.stall_run + 1 } else { 0 };
         let reward = Reward {
@@ -285,7 +283,7 @@ impl GradingTask {
             blade_force: force,
             speed: self.speed,
             volume_error: error,
-            rms_error: self.rms_error(),
+            rms_error: rms,
             ledger: self.world.ledger(),
         };
         self.last
