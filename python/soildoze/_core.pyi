@@ -85,6 +85,22 @@ class BladeRig:
         blade_angle: float | None = None,
         reset: bool = True,
     ) -> dict[str, Any]: ...
+    def run_profile(
+        self,
+        *,
+        depth: NDArray[np.float64],
+        speed: NDArray[np.float64],
+        blade_angle: NDArray[np.float64],
+        reset: bool = True,
+    ) -> dict[str, Any]:
+        """Per-step commands; the edge follows the ground ``depth[i]`` below it.
+
+        Returns the keys of ``run``: ``t, x, z, fx, fz, depth, surcharge, alpha, rho, beta,
+        singular, pile_solid_m3, carved_solid_m3, particles, angle, vx, vz, term_gamma,
+        term_c, term_q, term_ca, friction_angle, cohesion, unit_weight, void_ratio,
+        relative_density, delta, adhesion`` (per step), ``ahead_offsets`` (m),
+        ``ahead_height`` and ``ahead_pile`` (steps x offsets, m) and the ledger figures.
+        """
     @property
     def blade_width(self) -> float: ...
     @property
@@ -102,3 +118,60 @@ class BladeRig:
     def ledger(self) -> dict[str, float]: ...
     def property_maps(self) -> dict[str, NDArray[Any]]: ...
     def fee_inputs(self, depth: float, speed: float | None = None) -> dict[str, float]: ...
+
+class Sim:
+    """One grading episode over a scene (``soildoze_core::task``)."""
+
+    def __init__(
+        self,
+        scene: str = "soildoze_v0",
+        soil: str | None = None,
+        seed: int = 0,
+        **overrides: float | int | bool | str,
+    ) -> None: ...
+    def reset(self, seed: int) -> tuple[NDArray[np.float32], dict[str, Any]]: ...
+    def step(
+        self, action: list[float]
+    ) -> tuple[NDArray[np.float32], float, bool, dict[str, Any]]: ...
+    def render(self, width: int = 640, height: int = 128) -> NDArray[np.uint8]: ...
+    @property
+    def observation_len(self) -> int: ...
+    @property
+    def map_shape(self) -> tuple[int, int]: ...
+    @property
+    def proprio_len(self) -> int: ...
+    @property
+    def obs_bound(self) -> float: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def frame_skip(self) -> int: ...
+    @property
+    def lane_steps(self) -> int: ...
+    @property
+    def scene_name(self) -> str: ...
+    @property
+    def heights(self) -> NDArray[np.float64]: ...
+
+class SimBatch:
+    """N grading episodes stepped in parallel by Rust worker threads."""
+
+    def __init__(
+        self,
+        scene: str = "soildoze_v0",
+        num_envs: int = 1,
+        num_threads: int = 1,
+        soil: str | None = None,
+        seed: int = 0,
+        **overrides: float | int | bool | str,
+    ) -> None: ...
+    def reset(self, seeds: list[int]) -> NDArray[np.float32]: ...
+    def reset_one(self, index: int, seed: int) -> None: ...
+    def step(
+        self, actions: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], dict[str, Any]]: ...
+    def observations(self) -> NDArray[np.float32]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def num_threads(self) -> int: ...

@@ -71,7 +71,7 @@ impl SceneMaterial {
 }
 
 /// The soil ledger: solid volume by where it is, m^3. `total` is constant over any run.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Ledger {
     /// Solids in the grid.
     pub grid: f64,
@@ -444,7 +444,7 @@ impl SoilWorld {
     }
 
     /// Bulk section (m^2) and mean tan(repose) of slice `k`'s pile.
-    fn pile_section(&self, k: usize) -> (f64, f64) {
+    pub fn pile_section(&self, k: usize) -> (f64, f64) {
         let solids = self.pile.slice_solids(k);
         let total: f64 = solids.iter().sum();
         if total <= 0.0 {

@@ -334,10 +334,20 @@ impl SoilMaterial {
         )?;
 
         let t = &self.terramechanics;
-        check("terramechanics.bekker_n", t.bekker_n, t.bekker_n > 0.0 && t.bekker_n <= 2.0, "an exponent in (0, 2]")?;
+        check(
+            "terramechanics.bekker_n",
+            t.bekker_n,
+            t.bekker_n > 0.0 && t.bekker_n <= 2.0,
+            "an exponent in (0, 2]",
+        )?;
         check("terramechanics.bekker_kc", t.bekker_kc, t.bekker_kc >= 0.0, "a modulus >= 0")?;
         check("terramechanics.bekker_kphi", t.bekker_kphi, t.bekker_kphi > 0.0, "a modulus > 0")?;
-        check("terramechanics.shear_modulus_k_m", t.shear_modulus_k_m, t.shear_modulus_k_m > 0.0 && t.shear_modulus_k_m < 1.0, "a length in (0, 1) m")?;
+        check(
+            "terramechanics.shear_modulus_k_m",
+            t.shear_modulus_k_m,
+            t.shear_modulus_k_m > 0.0 && t.shear_modulus_k_m < 1.0,
+            "a length in (0, 1) m",
+        )?;
 
         let e = &self.erosion;
         check(

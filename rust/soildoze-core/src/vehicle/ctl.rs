@@ -1,35 +1,40 @@
-//! The compact track loader: chassis, loader arms and dozer blade as rapier3d rigid bodies
-//! joined by motorised revolute joints, driven by two tracks on the deformable grid.
+//! The compact track loader: a rigid machine (chassis, loader arms on a lift pivot, dozer
+//! blade on a pitch pivot) driven by two tracks on the deformable grid.
 //!
-//! Ground contact goes through rapier's implicit contact solver, so it is stable at every
-//! time step from 1/240 to 1/30 s (an explicit track spring was not: its traction pumped
-//! the chassis' pitch mode). Rapier sees the ground as a [`GroundPatch`], a small
-//! heightfield around the chassis sampled from the grid and rebuilt only when the machine
-//! leaves it or the soil under it changes (DESIGN.md: rebuilding a whole heightfield every
-//! step costs too much). Soil enters the contact in three ways:
-//! - sinkage: the patch lies below the soil surface by the Bekker sinkage
-//!   `z = (p / (k_c / b + k_phi))^(1/n)` of the soil at each node under the track's
-//!   nominal ground pressure `p = W / (2 b L)`;
-//! - grip: each contact's Coulomb coefficient is the soil's Mohr-Coulomb strength over the
-//!   track's pressure, `tan(phi) + c / p`, and no more than the drive's force limit over
-//!   the track's load, so a cut that asks for more stalls the machine and the tracks slip;
-//! - slip: the belt drives through the contact's tangent velocity (rapier's conveyor
-//!   belt), reduced by the Janosi-Hanamoto slip that develops the traction the track
-//!   carried in the last step, so drawbar pull grows with slip as on real soil.
+//! Every force that can stop the machine is solved implicitly, so it is stable by
+//! construction at every time step from 1/240 to 1/20 s and gains no energy:
+//! - travel and turning: the forward speed and yaw rate of the next step solve the
+//!   momentum balance with the tracks' traction *at that speed*, and the soil's passive
+//!   resistances (the blade's FEE force, the tracks' compaction resistance, a drawbar
+//!   load) as set-valued friction: they stop the machine and hold it, never push it back;
+//! - traction: each track develops the Janosi-Hanamoto share `1 - K/(s L) (1 - e^(-s L/K))`
+//!   of its Mohr-Coulomb strength `A c + N tan(phi)` at slip `s`, and no more than its
+//!   drive's force, so a cut that asks for more stalls the machine and the tracks slip;
+//! - heave, pitch and roll are quasi-static: the chassis lies on the plane fitted to the
+//!   ground under its tracks, lowered by each track's Bekker sinkage
+//!   `z = (p / (k_c / b + k_phi))^(1/n)` under its own load, so it climbs mounds and slopes,
+//!   sinks into soft ground and never tunnels;
+//! - the lift and pitch cylinders are hydraulic: a rate command within travel limits, and
+//!   a relief that yields when the load's moment exceeds the cylinder's, or, pressing the
+//!   blade down, the machine's own weight about the rear of its tracks (where a real machine
+//!   would lift its nose).
 //!
-//! The track loads feed the compaction model. The blade's soil wrench comes from
-//! [`SoilWorld::step`] at the blade body's pose, and the carving, pile and compaction
-//! follow that pose; the FEE is a passive resistance (see [`Ctl::step`]).
+//! The blade's soil wrench comes from [`SoilWorld::step`] at the blade's true pose and
+//! velocity, and the carving, pile and particles follow that pose; the tracks' loads feed
+//! the compaction model. An earlier version on rapier3d's contact solver (explicit blade
+//! forces on a dynamic chassis) was not stable once the blade cut: the FEE is a stiff,
+//! set-valued resistance that explicit forces cannot carry (see the closing notes of
+//! issue 5).
 
-use rapier3d_f64::parry::utils::Array2;
-use rapier3d_f64::prelude::*;
+use glam::{DMat3, DVec3};
 use serde::Deserialize;
 
 use crate::assets;
 use crate::error::{SimError, SimResult};
+use crate::soil::material::TerramechanicsSection;
 use crate::soil::state::GRAVITY;
 use crate::tool::blade::BladePose;
-use crate::world::SoilWorld;
+use crate::world::{SoilWorld, StepReport};
 
 /// `[chassis]` of a vehicle file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -178,7 +183,8 @@ impl CtlConfig {
     }
 }
 
-/// What the driver commands, each in [-1, 1] of the actuator's range.
+/// What the driver commands, each in [-1, 1] of the actuator's range (clipped; NaN reads
+/// as 0).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct CtlCommand {
     /// Left and right belt speeds, fractions of the top speed.
@@ -192,14 +198,18 @@ pub struct CtlCommand {
 /// What the machine senses and did in the last step.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct CtlState {
-    /// Chassis position (CoM), m.
+    /// Centre of mass, world, m.
     pub position: [f64; 3],
     /// Heading about z, rad.
     pub yaw: f64,
-    /// Chassis pitch about its y axis, rad (nose down positive).
+    /// Chassis pitch, rad (nose up positive).
     pub chassis_pitch: f64,
-    /// Forward speed of the chassis, m/s.
+    /// Chassis roll, rad (left side up positive).
+    pub chassis_roll: f64,
+    /// Forward speed, m/s.
     pub speed: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f64,
     /// Lift angle of the arms, rad.
     pub lift: f64,
     /// Blade pitch relative to the arms, rad.
@@ -208,115 +218,22 @@ pub struct CtlState {
     pub rates: [f64; 2],
     /// Track slip `(v_belt - v) / max(|v_belt|, |v|)`, left and right.
     pub slip: [f64; 2],
-    /// Mean depth of the tracks' ground line below the soil surface, m.
-    pub sinkage: f64,
-    /// Tool force on the soil, world, N (FEE sign convention).
+    /// Each track's Bekker sinkage, m.
+    pub sinkage: [f64; 2],
+    /// Each track's normal load, N.
+    pub track_load: [f64; 2],
+    /// Each track's traction along the heading, N.
+    pub traction: [f64; 2],
+    /// The most traction the tracks can develop now (soil strength or drive), N.
+    pub traction_limit: f64,
+    /// The resistance to travel: the blade's FEE force along the heading, the tracks'
+    /// compaction resistance and any drawbar load, N.
+    pub resistance: f64,
+    /// Tool force on the soil, world, N (FEE sign convention: the blade feels its
+    /// negative).
     pub blade_force: [f64; 3],
     /// The blade's pose.
     pub blade_pose: BladePose,
-    /// Tractive force of the tracks along the heading, N.
-    pub traction: f64,
-    /// Normal load on the tracks, N.
-    pub track_load: f64,
-}
-
-/// Share of `m / dt` that bounds the slope of the blade's velocity-dependent soil
-/// reactions: they act explicitly on a machine held by implicit contacts, and a stiffer
-/// explicit damper makes it bounce.
-const REACTION_DAMPING_SHARE: f64 = 0.05;
-
-/// Rollers per track.
-const TRACK_ROLLERS: usize = 6;
-
-/// Time over which a track's slip follows its traction, s, and the share of the grip up to
-/// which the Janosi-Hanamoto slip is imposed (beyond it the contact slides by itself).
-const SLIP_RELAXATION_S: f64 = 0.15;
-const SLIP_RATIO_LIMIT: f64 = 0.9;
-
-/// The ground patch: half its side beyond the tracks' reach, m, how far the chassis may
-/// move from its centre before it is rebuilt, m, and the change of the soil surface under
-/// it that rebuilds it, m.
-const PATCH_MARGIN: f64 = 0.8;
-const PATCH_RECENTRE: f64 = 0.5;
-const PATCH_TOLERANCE: f64 = 0.002;
-
-/// The ground under the machine as rapier sees it: a heightfield of `n x n` nodes around
-/// `centre`, each at the soil surface minus the Bekker sinkage of its soil, with the
-/// track's grip at each node.
-#[derive(Debug)]
-struct GroundPatch {
-    collider: ColliderHandle,
-    centre: [f64; 2],
-    half: f64,
-    spacing: f64,
-    n: usize,
-    /// The soil surface at each node when built, row-major from the lowest y.
-    surface: Vec<f64>,
-    grip: Vec<f64>,
-    /// Times rebuilt.
-    builds: u64,
-}
-
-impl GroundPatch {
-    fn node(&self, ix: usize, iy: usize) -> [f64; 2] {
-        [
-            self.centre[0] - self.half + ix as f64 * self.spacing,
-            self.centre[1] - self.half + iy as f64 * self.spacing,
-        ]
-    }
-
-    fn nearest(&self, x: f64, y: f64) -> usize {
-        let f = |v: f64, c: f64| (((v - c + self.half) / self.spacing).round().max(0.0) as usize).min(self.n - 1);
-        f(y, self.centre[1]) * self.n + f(x, self.centre[0])
-    }
-
-    /// Whether the soil under the patch or the machine's place on it changed enough.
-    fn stale(&self, soil: &SoilWorld, chassis: [f64; 2]) -> bool {
-        if (chassis[0] - self.centre[0]).abs().max((chassis[1] - self.centre[1]).abs()) > PATCH_RECENTRE {
-            return true;
-        }
-        // Only the soil the tracks can reach matters; the blade carves further ahead.
-        let r2 = (self.half - PATCH_MARGIN + PATCH_RECENTRE).powi(2);
-        (0..self.n * self.n).any(|k| {
-            let [x, y] = self.node(k % self.n, k / self.n);
-            (x - chassis[0]).powi(2) + (y - chassis[1]).powi(2) <= r2
-                && (soil.grid.sample(x, y) - self.surface[k]).abs() > PATCH_TOLERANCE
-        })
-    }
-}
-
-/// Rapier's view of the two tracks: the belts' surface speeds and the soil's grip.
-struct TrackHooks<'a> {
-    chassis: RigidBodyHandle,
-    /// Each belt's ground-relative surface velocity target, world, m/s.
-    belts: [Vector; 2],
-    patch: &'a GroundPatch,
-}
-
-impl PhysicsHooks for TrackHooks<'_> {
-    fn modify_solver_contacts(&self, context: &mut ContactModificationContext) {
-        let track = |h: ColliderHandle| context.colliders.get(h).map_or(0, |c| c.user_data as usize);
-        let k = match track(context.collider1).max(track(context.collider2)) {
-            0 => return,
-            k => k - 1,
-        };
-        let Some(m) = context.rigid_mut() else { return };
-        // The solver drives body 2's velocity relative to body 1's at the contact to the
-        // tangent velocity; `belts` is the ground's relative to the track.
-        let sign = if m.manifold.data.rigid_body1 == Some(self.chassis) { 1.0 } else { -1.0 };
-        let n = *m.normal;
-        if let Some(c) = m.solver_contacts.first() {
-            *m.friction = self.patch.grip[self.patch.nearest(c.anchor1.x, c.anchor1.y)];
-        }
-        // Only the belt's flat run under the chassis drives; where the ground touches the
-        // rounded ends (the idlers) the belt would push along a tilted plane and lift
-        // the machine, which a real idler's free rolling does not.
-        let v = self.belts[k] * sign;
-        let t = v - n * n.dot(v);
-        for c in m.solver_contacts.iter_mut() {
-            c.tangent_velocity = t;
-        }
-    }
 }
 
 /// Janosi-Hanamoto: the fraction of the largest traction a track of length `l` develops at
@@ -329,135 +246,160 @@ pub fn janosi_hanamoto(s: f64, l: f64, k: f64) -> f64 {
     1.0 - (1.0 - (-x).exp()) / x
 }
 
-/// The slip at which [`janosi_hanamoto`] reaches `ratio` (in [0, 1)), by bisection.
-fn slip_for(ratio: f64, l: f64, k: f64) -> f64 {
-    let r = ratio.clamp(0.0, 0.999);
-    let (mut lo, mut hi) = (0.0, 1.0);
-    if janosi_hanamoto(hi, l, k) <= r {
-        return hi;
+/// Bekker's static sinkage of a plate `b` m wide under pressure `p` (Pa), m.
+pub fn bekker_sinkage(p: f64, b: f64, t: &TerramechanicsSection) -> f64 {
+    let k = t.bekker_kc / b + t.bekker_kphi;
+    (p.max(0.0) / k).powf(1.0 / t.bekker_n)
+}
+
+/// Bekker's compaction resistance of a track `b` m wide sunk `z` m: the work of pressing
+/// the rut per metre of travel, `b k z^(n+1) / (n+1)`, N.
+pub fn compaction_resistance(z: f64, b: f64, t: &TerramechanicsSection) -> f64 {
+    let k = t.bekker_kc / b + t.bekker_kphi;
+    b * k * z.max(0.0).powf(t.bekker_n + 1.0) / (t.bekker_n + 1.0)
+}
+
+/// Below this belt speed a track's slip is measured against it (m/s): a stopped belt holds
+/// the machine like a stiff damper instead of a step in force at rest.
+const SLIP_SPEED_FLOOR: f64 = 0.05;
+
+/// Gauss-Seidel passes between the forward-speed and yaw-rate solves.
+const SOLVE_PASSES: usize = 3;
+
+/// Time over which a track's sinkage follows its load, s: the soil under it consolidates
+/// over a fraction of a second, and a sinkage that jumped with each step's blade force
+/// would move the blade with it.
+const SINKAGE_LAG_S: f64 = 0.2;
+
+/// Time over which a cylinder's relief valve follows its load, s: the FEE jumps between
+/// failure wedges within millimetres of depth, and a valve that answered each step's force
+/// at full rate would chatter.
+const RELIEF_LAG_S: f64 = 0.1;
+
+/// Share of its weight the blade may take off the tracks (pressing down) before they
+/// lose the ground; more than that lifts the machine, which yields the lift cylinder.
+const BLADE_UNLOAD_SHARE: f64 = 0.9;
+
+/// One track's soil under its points this step.
+#[derive(Clone, Copy, Debug, Default)]
+struct TrackSoil {
+    /// Mohr-Coulomb strength of the contact `A c + N tan(phi)`, N.
+    strength: f64,
+    /// Drive force limit, N.
+    drive: f64,
+    /// Janosi-Hanamoto `K`, m.
+    k: f64,
+    /// Belt speed, m/s.
+    belt: f64,
+}
+
+impl TrackSoil {
+    /// Traction along the heading at ground speed `v`, N: decreasing in `v`.
+    fn traction(&self, v: f64, l: f64) -> f64 {
+        let s = ((self.belt - v) / self.belt.abs().max(SLIP_SPEED_FLOOR)).clamp(-1.0, 1.0);
+        s.signum() * (self.strength * janosi_hanamoto(s, l, self.k)).min(self.drive)
     }
-    for _ in 0..50 {
+}
+
+/// Solves `h(x) = 0` for an increasing `h` on `[lo, hi]` by bisection.
+fn bisect(h: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+    for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if janosi_hanamoto(mid, l, k) < r {
+        if h(mid) < 0.0 {
             lo = mid;
         } else {
             hi = mid;
+        }
+        if hi - lo < 1e-12 {
+            break;
         }
     }
     0.5 * (lo + hi)
 }
 
+/// The next velocity `x` of an implicit step `h(x) = 0` with resistances that oppose
+/// motion as Coulomb friction does: `forward` only when `x > 0`, `both` either way.
+/// `h` is the momentum balance without them, increasing in `x`; `reach` bounds `|x - x0|`.
+fn solve_with_friction(h: impl Fn(f64) -> f64, forward: f64, both: f64, x0: f64, reach: f64) -> f64 {
+    let h0 = h(0.0);
+    if h0 + forward + both < 0.0 {
+        bisect(|x| h(x) + forward + both, 0.0, (x0 + reach).max(0.0) + 1e-9)
+    } else if h0 - both > 0.0 {
+        bisect(|x| h(x) - both, (x0 - reach).min(0.0) - 1e-9, 0.0)
+    } else {
+        0.0
+    }
+}
+
 /// The machine.
+#[derive(Clone, Debug)]
 pub struct Ctl {
     /// Its configuration.
     pub config: CtlConfig,
-    world: PhysicsWorld,
-    chassis: RigidBodyHandle,
-    /// Lift angle of the arms and pitch of the blade, rad: the cylinders' positions.
+    x: f64,
+    y: f64,
+    yaw: f64,
+    speed: f64,
+    yaw_rate: f64,
     lift: f64,
     pitch: f64,
-    /// Their rates in the last step, rad/s.
     rates: [f64; 2],
-    /// The cutting edge's position in the chassis frame in the last step.
-    last_edge: Option<Vector>,
-    /// The ground's force along the heading and gravity's, N, in the last step: what the
-    /// soil's resistance at the blade is weighed against.
-    drive_force: f64,
-    patch: GroundPatch,
-    /// Each track's traction over its grip in the last step, which sets its slip.
-    traction_ratio: [f64; 2],
+    sinkage: [f64; 2],
+    loads: [f64; 2],
+    /// The loads the sinkage follows (lagged by [`SINKAGE_LAG_S`]), N.
+    settled_loads: [f64; 2],
+    /// The lift and pitch loads the relief valves see (lagged by [`RELIEF_LAG_S`]), N m.
+    relief_loads: [f64; 2],
+    /// Chassis frame: centre of mass and axes (forward, left, up) as columns.
+    origin: DVec3,
+    axes: DMat3,
+    /// The soil's force on the blade in the last step, world, N.
+    on_blade: DVec3,
+    last_edge: Option<DVec3>,
+    dt: f64,
     /// The last step's state.
     pub state: CtlState,
 }
 
-impl std::fmt::Debug for Ctl {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Ctl").field("config", &self.config).field("state", &self.state).finish()
-    }
-}
-
-fn v3(a: [f64; 3]) -> Vector {
-    Vector::new(a[0], a[1], a[2])
-}
-
-fn box_inertia(m: f64, h: [f64; 3]) -> Vector {
-    let (x, y, z) = ((2.0 * h[0]).powi(2), (2.0 * h[1]).powi(2), (2.0 * h[2]).powi(2));
-    Vector::new(m * (y + z) / 12.0, m * (x + z) / 12.0, m * (x + y) / 12.0)
+fn v3(a: [f64; 3]) -> DVec3 {
+    DVec3::from_array(a)
 }
 
 impl Ctl {
-    /// The machine resting on the ground of `soil` with its chassis centre over (x, y),
-    /// heading `yaw`, arms lowered, blade at zero pitch.
+    /// The machine at rest on the ground of `soil` with its tracks centred on (x, y),
+    /// heading `yaw`, arms lowered, blade at zero pitch, stepping `dt` s.
     pub fn new(config: CtlConfig, soil: &SoilWorld, x: f64, y: f64, yaw: f64, dt: f64) -> Self {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -GRAVITY);
-        world.integration_parameters.dt = dt;
-        let rot = Rotation::from_rotation_z(yaw);
-        let c = &config.chassis;
-        let t = &config.tracks;
-        // Start on the ground as rapier will see it: the surface minus the sinkage.
-        let ground = soil.grid.sample(x, y) - Self::bekker_sinkage(&config, soil, x, y);
-        let origin = Vector::new(x, y, ground + c.com_height_m);
-        // The arms and blade ride on the chassis (their cylinders are position-controlled,
-        // see `step`); their masses sit at their lowered places in its inertia.
-        let (a, b) = (&config.arm, &config.blade);
-        let arm_mid = 0.5 * (v3(a.pivot_m) + v3(a.blade_pivot_m));
-        let point = |m: f64, p: Vector| Vector::new(m * (p.y * p.y + p.z * p.z), m * (p.x * p.x + p.z * p.z), m * (p.x * p.x + p.y * p.y));
-        let inertia = box_inertia(c.mass_kg, c.half_extents_m) + point(a.mass_kg, arm_mid) + point(b.mass_kg, v3(a.blade_pivot_m));
-        let com0 = (arm_mid * a.mass_kg + v3(a.blade_pivot_m) * b.mass_kg) / (c.mass_kg + a.mass_kg + b.mass_kg);
-        let com = if std::env::var("DBG_NOCOM").is_ok() { Vector::ZERO } else { com0 };
-        let chassis = world.insert_body(
-            RigidBodyBuilder::dynamic()
-                .pose(Pose::from_parts(origin, rot))
-                .additional_mass_properties(MassProperties::new(com, c.mass_kg + a.mass_kg + b.mass_kg, inertia))
-                // Pitch and roll follow the ground under the tracks (see `step`); rapier
-                // turns the machine about z only.
-                .enabled_rotations(false, false, true)
-                .can_sleep(false),
-        );
-        // Each track rests on the ground through a row of rollers (balls as wide as the
-        // track): their contacts follow the terrain's own normals, where a box's corners
-        // on a heightfield's edges give tilted ones.
-        for (k, ty) in [0.5 * t.gauge_m, -0.5 * t.gauge_m].into_iter().enumerate() {
-            let r = 0.5 * t.width_m;
-            for j in 0..TRACK_ROLLERS {
-                let x = -0.5 * t.contact_length_m + r + j as f64 * (t.contact_length_m - 2.0 * r) / (TRACK_ROLLERS - 1) as f64;
-                let roller = ColliderBuilder::ball(r)
-                    .translation(Vector::new(x, ty, r - c.com_height_m))
-                    .density(0.0)
-                    .user_data(k as u128 + 1)
-                    .active_hooks(ActiveHooks::MODIFY_SOLVER_CONTACTS);
-                world.insert_collider(roller, Some(chassis));
-            }
-        }
-        let reach = (0.5 * t.contact_length_m).hypot(0.5 * (t.gauge_m + t.width_m));
-        let spacing = soil.grid.cell_size().max(0.05);
-        let n = (2.0 * (reach + PATCH_MARGIN) / spacing).ceil() as usize + 1;
-        let patch = GroundPatch {
-            collider: ColliderHandle::invalid(),
-            centre: [x, y],
-            half: 0.5 * (n - 1) as f64 * spacing,
-            spacing,
-            n,
-            surface: vec![0.0; n * n],
-            grip: vec![0.0; n * n],
-            builds: 0,
-        };
         let mut ctl = Self {
             config,
-            world,
-            chassis,
+            x,
+            y,
+            yaw,
+            speed: 0.0,
+            yaw_rate: 0.0,
             lift: 0.0,
             pitch: 0.0,
             rates: [0.0; 2],
+            sinkage: [0.0; 2],
+            loads: [0.0; 2],
+            settled_loads: [0.0; 2],
+            relief_loads: [0.0; 2],
+            origin: DVec3::ZERO,
+            axes: DMat3::IDENTITY,
+            on_blade: DVec3::ZERO,
             last_edge: None,
-            drive_force: 0.0,
-            patch,
-            traction_ratio: [0.0; 2],
+            dt,
             state: CtlState::default(),
         };
-        ctl.rebuild_patch(soil);
-        ctl.state = ctl.sense(soil, [0.0; 2], [0.0; 3], 0.0, 0.0);
+        // Settle it: the loads on its ground plane, their sinkage, the plane again.
+        let half = 0.5 * ctl.mass() * GRAVITY;
+        ctl.settled_loads = [half; 2];
+        for _ in 0..2 {
+            ctl.sinkage = [0, 1].map(|k| ctl.track_sinkage(soil, k));
+            ctl.place(soil);
+            ctl.loads = ctl.track_loads(DVec3::ZERO);
+            ctl.settled_loads = ctl.loads;
+        }
+        ctl.state = ctl.sense([0.0; 2], [0.0; 2], 0.0, 0.0, [0.0; 3]);
         ctl
     }
 
@@ -466,352 +408,388 @@ impl Ctl {
         self.config.chassis.mass_kg + self.config.arm.mass_kg + self.config.blade.mass_kg
     }
 
-    /// The tracks' nominal ground pressure `W / (2 b L)`, Pa.
-    pub fn ground_pressure(&self) -> f64 {
-        Self::nominal_pressure(&self.config)
-    }
-
-    fn nominal_pressure(config: &CtlConfig) -> f64 {
-        let m = config.chassis.mass_kg + config.arm.mass_kg + config.blade.mass_kg;
-        m * GRAVITY / (2.0 * config.tracks.width_m * config.tracks.contact_length_m)
-    }
-
-    /// The static Bekker sinkage of a track on the soil at (x, y), m, no deeper than the
-    /// soil above bedrock.
-    fn bekker_sinkage(config: &CtlConfig, soil: &SoilWorld, x: f64, y: f64) -> f64 {
-        let Some((mat, _)) = soil.soil_at(x, y) else { return 0.0 };
-        let tm = &soil.materials[mat].material.terramechanics;
-        let k = tm.bekker_kc / config.tracks.width_m + tm.bekker_kphi;
-        let z = (Self::nominal_pressure(config) / k).powf(1.0 / tm.bekker_n);
-        let room = soil.grid.cell_at(x, y).map_or(0.0, |(ix, iy)| {
-            let i = soil.grid.index(ix, iy);
-            soil.grid.height(i) - soil.grid.bedrock()[i]
-        });
-        z.min(room)
-    }
-
-    /// The Coulomb coefficient of a track on the soil at (x, y): the soil's strength over
-    /// the track's pressure, capped by the drive's force over the track's load.
-    fn grip_at(&self, soil: &SoilWorld, x: f64, y: f64) -> f64 {
-        let p = self.ground_pressure();
-        let drive = self.config.tracks.max_drive_force_n / (0.5 * self.mass() * GRAVITY);
-        let strength = soil.soil_at(x, y).map_or(drive, |(_, s)| s.friction_angle.tan() + s.cohesion / p);
-        strength.min(drive)
-    }
-
-    fn rebuild_patch(&mut self, soil: &SoilWorld) {
-        let p = self.world.bodies[self.chassis].translation();
-        let n = self.patch.n;
-        self.patch.centre = [p.x, p.y];
-        let mut heights = vec![0.0; n * n];
-        for iy in 0..n {
-            for ix in 0..n {
-                let [x, y] = self.patch.node(ix, iy);
-                let k = iy * n + ix;
-                self.patch.surface[k] = soil.grid.sample(x, y);
-                self.patch.grip[k] = self.grip_at(soil, x, y);
-                // Heightfield rows run along -y (its z axis, turned onto ours), columns
-                // along x; the array is column-major.
-                let row = n - 1 - iy;
-                heights[row + ix * n] = self.patch.surface[k] - Self::bekker_sinkage(&self.config, soil, x, y);
-            }
-        }
-        let side = (n - 1) as f64 * self.patch.spacing;
-        let shape = SharedShape::heightfield(Array2::new(n, n, heights), Vector::new(side, 1.0, side));
-        let pose = Pose::from_parts(Vector::new(p.x, p.y, 0.0), Rotation::from_rotation_x(std::f64::consts::FRAC_PI_2));
-        // Reshaping the one ground collider keeps its contact pairs (and their warm starts).
-        if let Some(ground) = self.world.colliders.get_mut(self.patch.collider) {
-            ground.set_shape(shape);
-            ground.set_position(pose);
-        } else {
-            let ground = ColliderBuilder::new(shape).position(pose).friction(0.0);
-            self.patch.collider = self.world.insert_collider(ground, None);
-        }
-        self.patch.builds += 1;
-    }
-
-    /// Times the ground patch was built.
-    pub fn patch_builds(&self) -> u64 {
-        self.patch.builds
-    }
-
-    /// The blade pivot and the blade's rotation about the machine's y axis (lift plus
-    /// pitch), in the chassis frame.
-    fn blade_in_chassis(&self) -> (Vector, f64) {
-        let a = &self.config.arm;
-        let pivot = v3(a.pivot_m);
-        let arm = v3(a.blade_pivot_m) - pivot;
-        // Raising the arms turns them about +y the negative way (the front rises).
-        let r = Rotation::from_rotation_y(-self.lift);
-        (pivot + r * arm, -self.lift + self.pitch)
-    }
-
-    /// The blade's pose: its cutting edge, heading and face angle.
-    pub fn blade_pose(&self) -> BladePose {
-        let pose = *self.world.bodies[self.chassis].position();
-        let (pivot, turn) = self.blade_in_chassis();
-        let r = Rotation::from_rotation_y(turn);
-        let edge = pose.transform_point(pivot + r * v3(self.config.blade.edge_m));
-        let a = self.config.blade.angle_deg.to_radians();
-        let face = pose.rotation * (r * Vector::new(-a.cos(), 0.0, a.sin()));
-        let fwd = pose.rotation * Vector::X;
-        let yaw = fwd.y.atan2(fwd.x);
-        let horiz = -(face.x * yaw.cos() + face.y * yaw.sin());
-        BladePose { edge: [edge.x, edge.y, edge.z], yaw, angle: face.z.atan2(horiz) }
+    /// Moment of inertia about the vertical through the tracks' centre, kg m^2.
+    pub fn yaw_inertia(&self) -> f64 {
+        let c = &self.config.chassis;
+        let [hx, hy, _] = c.half_extents_m;
+        let (a, b) = (&self.config.arm, &self.config.blade);
+        let r2 = |p: DVec3| p.x * p.x + p.y * p.y;
+        let arm_mid = 0.5 * (v3(a.pivot_m) + v3(a.blade_pivot_m));
+        c.mass_kg * (4.0 * hx * hx + 4.0 * hy * hy) / 12.0
+            + a.mass_kg * r2(arm_mid)
+            + b.mass_kg * r2(v3(a.blade_pivot_m))
     }
 
     /// Kinetic plus potential energy of the machine, J.
     pub fn energy(&self) -> f64 {
-        let b = &self.world.bodies[self.chassis];
-        let mp = b.mass_properties().local_mprops;
-        let wl = (b.position().rotation * mp.principal_inertia_local_frame).inverse() * b.angvel();
-        let i = mp.principal_inertia();
-        let rot = 0.5 * (i.x * wl.x * wl.x + i.y * wl.y * wl.y + i.z * wl.z * wl.z);
-        0.5 * b.mass() * b.linvel().length_squared() + rot + b.mass() * GRAVITY * b.center_of_mass().z
+        0.5 * self.mass() * self.speed * self.speed
+            + 0.5 * self.yaw_inertia() * self.yaw_rate * self.yaw_rate
+            + self.mass() * GRAVITY * self.origin.z
     }
 
-    /// Lowest point of the tracks' ground line below the soil surface, m (positive when
-    /// below): how far the machine has sunk into, or tunnelled through, the soil.
-    pub fn deepest_track_point(&self, soil: &SoilWorld) -> f64 {
-        self.track_points().map(|p| soil.grid.sample(p.x, p.y) - p.z).fold(f64::NEG_INFINITY, f64::max)
-    }
-
-    /// The points along both tracks' ground lines, world (left track first).
-    fn track_points(&self) -> impl Iterator<Item = Vector> + '_ {
+    /// The points along track `k`'s ground line (0 left, 1 right) in the chassis' ground
+    /// plane, as (forward, left) offsets from the tracks' centre, m.
+    fn track_offsets(&self, k: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
         let t = &self.config.tracks;
-        let pose = *self.world.bodies[self.chassis].position();
-        let com_h = self.config.chassis.com_height_m;
-        (0..2 * t.points).map(move |j| {
-            let y = if j < t.points { 0.5 * t.gauge_m } else { -0.5 * t.gauge_m };
-            let xl = -0.5 * t.contact_length_m + ((j % t.points) as f64 + 0.5) * t.contact_length_m / t.points as f64;
-            pose.transform_point(Vector::new(xl, y, -com_h))
+        let side = if k == 0 { 0.5 * t.gauge_m } else { -0.5 * t.gauge_m };
+        (0..t.points).map(move |j| {
+            (-0.5 * t.contact_length_m + (j as f64 + 0.5) * t.contact_length_m / t.points as f64, side)
         })
     }
 
-    /// One physics step: the blade's soil wrench at its pose, the cylinders, rapier with
-    /// the tracks on the ground patch, and the track loads on the soil.
-    pub fn step(&mut self, soil: &mut SoilWorld, cmd: &CtlCommand) {
-        let clamp = |v: f64| if v.is_finite() { v.clamp(-1.0, 1.0) } else { 0.0 };
-        let dt = self.world.integration_parameters.dt;
-        let mass = self.mass();
-        // 1. The blade's soil wrench at its pose; the soil carves along the same pose. The
-        // soil's velocity-dependent reactions may not outpace what the machine's mass stops
-        // in a step.
-        soil.blade.reaction_damping_limit = REACTION_DAMPING_SHARE * mass / dt / soil.blade.slices.len() as f64;
-        let pose = self.blade_pose();
-        let edge = v3(pose.edge);
-        // The edge's velocity now: the chassis' at that point plus the cylinders' motion
-        // (from the edge's travel in the chassis frame over the last step).
-        let frame = *self.world.bodies[self.chassis].position();
-        let local = frame.inverse_transform_point(edge);
-        let arms = self.last_edge.map_or(Vector::ZERO, |last| frame.rotation * ((local - last) / dt));
-        let v = self.world.bodies[self.chassis].velocity_at_point(edge) + arms;
-        let w = soil.step(pose, [v.x, v.y, v.z]).wrench;
-        // The FEE is the soil's passive resistance at failure: it resists the advance up to
-        // that force and never pushes a machine at rest or backing up, as friction does.
-        // Explicitly, that is: at most what brings the machine to rest within two steps
-        // against the drive it had in the last step. The whole wrench acts in that share.
-        let f = pose.forward();
-        let fwd = Vector::new(f[0], f[1], 0.0);
-        let full = v3(w.force).dot(fwd).max(0.0);
-        let v_fwd = self.world.bodies[self.chassis].linvel().dot(fwd);
-        let hold = (0.5 * mass * v_fwd / dt + self.drive_force).max(0.0);
-        let share = if full > 0.0 { hold.min(full) / full } else { 0.0 };
-        let share = if std::env::var("DBG_NOBLADE").is_ok() { 0.0 } else { share };
-        let on_blade = -v3(w.force) * share;
-        if std::env::var("DBG_W").is_ok() { eprintln!("w.force {:?} torque {:?} share {share:.3} full {full:.0} hold {hold:.0} drive {:.0} vf {v_fwd:.3}", w.force, w.torque, self.drive_force); }
-        {
-            let body = &mut self.world.bodies[self.chassis];
-            body.reset_forces(true);
-            body.add_force_at_point(on_blade, edge, true);
-            body.add_torque(v3(w.torque) * share, true);
-        }
-        // 2. The cylinders: the commanded rate within the travel, unless the load's moment
-        // about the pivot exceeds the cylinder's (its relief valve): then it stalls, or is
-        // driven back by the excess.
-        let chassis = *self.world.bodies[self.chassis].position();
-        let axis = chassis.rotation * Vector::Y;
-        let a = &self.config.arm;
-        let b = &self.config.blade;
-        let pivot = chassis.transform_point(v3(a.pivot_m));
-        let (blade_pivot, _) = self.blade_in_chassis();
-        let blade_pivot = chassis.transform_point(blade_pivot);
-        let g = Vector::new(0.0, 0.0, -GRAVITY);
-        // Raising turns the arms the negative way about the machine's y axis.
-        let lift_load = -((edge - pivot).cross(on_blade)
-            + (0.5 * (pivot + blade_pivot) - pivot).cross(g * a.mass_kg)
-            + (blade_pivot - pivot).cross(g * b.mass_kg))
-            .dot(axis);
-        let pitch_load = (edge - blade_pivot).cross(on_blade).dot(axis);
-        let cylinder = |angle: f64, command: f64, max_rate: f64, load: f64, max_load: f64, limits: [f64; 2]| {
-            let mut rate = command * max_rate;
-            if load.abs() > max_load && rate * load <= 0.0 {
-                rate = load.signum() * max_rate * (load.abs() / max_load - 1.0).min(1.0);
-            }
-            let next = (angle + rate * dt).clamp(limits[0], limits[1]);
-            (next, (next - angle) / dt)
-        };
-        let (lift, lift_rate) =
-            cylinder(self.lift, clamp(cmd.lift), a.max_rate_rad_s, lift_load, a.max_torque_n_m, a.limits_rad);
-        let (pitch, pitch_rate) = cylinder(
-            self.pitch,
-            clamp(cmd.pitch),
-            b.pitch_max_rate_rad_s,
-            pitch_load,
-            b.pitch_max_torque_n_m,
-            b.pitch_limits_rad,
-        );
-        (self.lift, self.pitch, self.rates) = (lift, pitch, [lift_rate, pitch_rate]);
-        // 3. Tracks: the belts drive through the contacts, slowed by the slip their last
-        // traction needed (Janosi-Hanamoto).
-        let chassis_pos = chassis.translation;
-        if self.patch.stale(soil, [chassis_pos.x, chassis_pos.y]) {
-            self.rebuild_patch(soil);
-        }
-        self.follow_ground(soil);
-        let fwd3 = chassis.rotation * Vector::X;
-        let heading = Vector::new(fwd3.x, fwd3.y, 0.0).normalize_or_zero();
-        let t = &self.config.tracks;
-        let k_shear = self.mean_shear_modulus(soil);
-        let belts = [0, 1].map(|k| {
-            let belt = clamp(cmd.tracks[k]) * t.max_speed_m_s;
-            let s = if std::env::var("DBG_NOSLIP").is_ok() { 0.0 } else { slip_for(self.traction_ratio[k], t.contact_length_m, k_shear) };
-            // The ground moves backwards under a driven track.
-            -heading * belt * (1.0 - s)
-        });
-        let hooks = TrackHooks { chassis: self.chassis, belts, patch: &self.patch };
-        let before = self.world.bodies[self.chassis].linvel() * mass;
-        self.world.step_with_events(&hooks, &());
-        // 4. What the ground carried: the machine's change of momentum less gravity and the
-        // blade's soil force. (Rapier's stored contact impulses are per solver substep and
-        // cluster; the momentum balance is exact.) It sets the slip for the next step,
-        // shared evenly between the tracks, and the load that compacts the soil.
-        let ground =
-            (self.world.bodies[self.chassis].linvel() * mass - before) / dt - g * mass - on_blade;
-        let load = ground.z.max(0.0);
-        let traction = ground.dot(heading);
-        self.drive_force = ground.dot(fwd) + (g * mass).dot(fwd3) * fwd3.dot(fwd);
-        let grip = self.patch.grip[self.patch.nearest(chassis_pos.x, chassis_pos.y)];
-        let drive = clamp(cmd.tracks[0]) + clamp(cmd.tracks[1]);
-        let ratio = if load > 0.0 { (traction * drive.signum()).max(0.0) / (grip * load) } else { 0.0 };
-        // The slip follows the traction over the tracks' shear time, not within a step (a
-        // lagged slip that jumps with each step's traction would chatter); past
-        // SLIP_RATIO_LIMIT the contact's own Coulomb slip takes over.
-        let relax = (dt / SLIP_RELAXATION_S).min(1.0);
-        for r in &mut self.traction_ratio {
-            *r += relax * (ratio.min(SLIP_RATIO_LIMIT) - *r);
-        }
-        if soil.has_compaction() && load > 0.0 && std::env::var("DBG_NOCOMPACT").is_err() {
-            let p = 0.5 * load / (t.width_m * t.contact_length_m);
-            let points: Vec<Vector> = self.track_points().collect();
-            for q in points {
-                soil.load_cell(q.x, q.y, p, t.width_m);
-            }
-        }
-        self.last_edge = Some(local);
-        let belts = [clamp(cmd.tracks[0]), clamp(cmd.tracks[1])].map(|v| v * t.max_speed_m_s);
-        let slip = self.slip(belts, heading);
-        self.state = self.sense(soil, slip, (-on_blade).to_array(), traction, load);
+    /// World (x, y) of a (forward, left) offset from the tracks' centre.
+    fn ground_xy(&self, (u, v): (f64, f64)) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        [self.x + c * u - s * v, self.y + s * u + c * v]
     }
 
-    /// Sets the chassis' pitch and roll to the plane of the ground under its tracks,
-    /// keeping its heading. A rigid machine rocking freely on its tracks was not stable
-    /// with the blade's soil forces at its front (it pitched up until it flipped); with
-    /// the attitude following the ground, rapier carries the travel, the heading and the
-    /// height, and the tracks still climb mounds and slopes.
-    fn follow_ground(&mut self, soil: &SoilWorld) {
-        let body = &self.world.bodies[self.chassis];
-        let p = body.translation();
-        let fwd = body.position().rotation * Vector::X;
-        let yaw = fwd.y.atan2(fwd.x);
-        let (c, s) = (yaw.cos(), yaw.sin());
-        // Least-squares plane z = z0 + a u + b v over points along both tracks (u forward,
-        // v left of the heading).
+    /// Mean Bekker sinkage of track `k` under its current load on the soil at its points.
+    fn track_sinkage(&self, soil: &SoilWorld, k: usize) -> f64 {
         let t = &self.config.tracks;
-        let (mut su, mut sv, mut suu, mut svv, mut suz, mut svz, mut sz, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for side in [0.5 * t.gauge_m, -0.5 * t.gauge_m] {
-            for j in 0..t.points {
-                let u = -0.5 * t.contact_length_m + (j as f64 + 0.5) * t.contact_length_m / t.points as f64;
-                let (x, y) = (p.x + c * u - s * side, p.y + s * u + c * side);
-                let z = soil.grid.sample(x, y);
-                (su, sv, suu, svv, suz, svz, sz, n) = (su + u, sv + side, suu + u * u, svv + side * side, suz + u * z, svz + side * z, sz + z, n + 1.0);
-            }
+        let p = self.settled_loads[k] / (t.width_m * t.contact_length_m);
+        let offsets: Vec<_> = self.track_offsets(k).collect();
+        let sum: f64 = offsets
+            .iter()
+            .map(|&o| {
+                let [x, y] = self.ground_xy(o);
+                soil.soil_at(x, y).map_or(0.0, |(m, _)| {
+                    let z = bekker_sinkage(p, t.width_m, &soil.materials[m].material.terramechanics);
+                    // No deeper than the soil above bedrock.
+                    let room = soil.grid.cell_at(x, y).map_or(0.0, |(ix, iy)| {
+                        let i = soil.grid.index(ix, iy);
+                        soil.grid.height(i) - soil.grid.bedrock()[i]
+                    });
+                    z.min(room)
+                })
+            })
+            .sum();
+        sum / offsets.len() as f64
+    }
+
+    /// Lays the chassis on the least-squares plane through its tracks' ground points (the
+    /// surface less each track's sinkage), raised until no point is below the ground: a
+    /// rigid track rests on the crests it spans. Keeps the heading.
+    fn place(&mut self, soil: &SoilWorld) {
+        let points: Vec<(f64, f64, f64)> = (0..2)
+            .flat_map(|k| self.track_offsets(k).map(move |o| (k, o)).collect::<Vec<_>>())
+            .map(|(k, (u, v))| {
+                let [x, y] = self.ground_xy((u, v));
+                (u, v, soil.grid.sample(x, y) - self.sinkage[k])
+            })
+            .collect();
+        let n = points.len() as f64;
+        let (mut su, mut sv, mut suu, mut svv, mut suz, mut svz, mut sz) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(u, v, z) in &points {
+            (su, sv, suu, svv) = (su + u, sv + v, suu + u * u, svv + v * v);
+            (suz, svz, sz) = (suz + u * z, svz + v * z, sz + z);
         }
         let (mu, mv, mz) = (su / n, sv / n, sz / n);
         let a = (suz / n - mu * mz) / (suu / n - mu * mu);
         let b = (svz / n - mv * mz) / (svv / n - mv * mv);
-        let up = Vector::new(-a, -b, 1.0).normalize();
-        let heading = Vector::new(c, s, 0.0);
+        let z0 = mz - a * mu - b * mv;
+        let lift = points.iter().map(|&(u, v, z)| z - (z0 + a * u + b * v)).fold(0.0, f64::max);
+        let (s, c) = self.yaw.sin_cos();
+        // Slopes along the heading (a) and to its left (b) into a world normal.
+        let heading = DVec3::new(c, s, 0.0);
+        let left = DVec3::new(-s, c, 0.0);
+        let up = (DVec3::Z - heading * a - left * b).normalize();
         let forward = (heading - up * up.dot(heading)).normalize();
         let left = up.cross(forward);
-        let rot = Rotation::from_mat3(&rapier3d_f64::glamx::DMat3::from_cols(forward, left, up));
-        self.world.bodies[self.chassis].set_rotation(rot, true);
+        self.axes = DMat3::from_cols(forward, left, up);
+        // The plane's height at the tracks' centre (u = v = 0), then up to the CoM.
+        let centre = DVec3::new(self.x, self.y, z0 + lift);
+        self.origin = centre + up * self.config.chassis.com_height_m;
     }
 
-    /// The shear deformation modulus `K` of the soil under the chassis, m.
-    fn mean_shear_modulus(&self, soil: &SoilWorld) -> f64 {
-        let p = self.world.bodies[self.chassis].translation();
-        soil.soil_at(p.x, p.y).map_or(0.025, |(m, _)| soil.materials[m].material.terramechanics.shear_modulus_k_m)
+    /// A point of the chassis frame in the world.
+    fn to_world(&self, p: DVec3) -> DVec3 {
+        self.origin + self.axes * p
     }
 
-    fn slip(&self, belts: [f64; 2], heading: Vector) -> [f64; 2] {
-        let n = self.config.tracks.points;
-        let points: Vec<Vector> = self.track_points().collect();
-        [0, 1].map(|k| {
-            let v: f64 = points[k * n..(k + 1) * n]
-                .iter()
-                .map(|&p| self.world.bodies[self.chassis].velocity_at_point(p).dot(heading))
-                .sum::<f64>()
-                / n as f64;
-            let scale = belts[k].abs().max(v.abs());
-            if scale > 1e-3 { (belts[k] - v) / scale } else { 0.0 }
+    /// The blade pivot and the blade's rotation about the machine's y axis (lift plus
+    /// pitch), in the chassis frame.
+    fn blade_in_chassis(&self) -> (DVec3, f64) {
+        let a = &self.config.arm;
+        let pivot = v3(a.pivot_m);
+        // Raising the arms turns them about +y the negative way (the front rises).
+        (pivot + DMat3::from_rotation_y(-self.lift) * (v3(a.blade_pivot_m) - pivot), -self.lift + self.pitch)
+    }
+
+    /// The cutting edge in the chassis frame.
+    fn edge_in_chassis(&self) -> DVec3 {
+        let (pivot, turn) = self.blade_in_chassis();
+        pivot + DMat3::from_rotation_y(turn) * v3(self.config.blade.edge_m)
+    }
+
+    /// The blade's pose: its cutting edge, heading and face angle.
+    pub fn blade_pose(&self) -> BladePose {
+        let (_, turn) = self.blade_in_chassis();
+        let edge = self.to_world(self.edge_in_chassis());
+        let a = self.config.blade.angle_deg.to_radians();
+        // The face's direction from the edge towards its top.
+        let face = self.axes * (DMat3::from_rotation_y(turn) * DVec3::new(-a.cos(), 0.0, a.sin()));
+        let (s, c) = self.yaw.sin_cos();
+        let horiz = -(face.x * c + face.y * s);
+        BladePose { edge: edge.to_array(), yaw: self.yaw, angle: face.z.atan2(horiz) }
+    }
+
+    /// How far the lowest track point is below the soil surface, m: the sinkage, or any
+    /// tunnelling.
+    pub fn deepest_track_point(&self, soil: &SoilWorld) -> f64 {
+        let com = self.config.chassis.com_height_m;
+        (0..2)
+            .flat_map(|k| self.track_offsets(k).collect::<Vec<_>>())
+            .map(|(u, v)| {
+                let p = self.to_world(DVec3::new(u, v, -com));
+                soil.grid.sample(p.x, p.y) - p.z
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The step length, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// One physics step under `cmd`: cylinders, the blade's soil wrench at its pose,
+    /// traction and travel, the tracks' loads on the soil.
+    pub fn step(&mut self, soil: &mut SoilWorld, cmd: &CtlCommand) -> StepReport {
+        self.step_with_drawbar(soil, cmd, 0.0)
+    }
+
+    /// [`Self::step`] with a drawbar load `drawbar` (N, >= 0) resisting forward travel, as
+    /// in a drawbar-pull test.
+    pub fn step_with_drawbar(&mut self, soil: &mut SoilWorld, cmd: &CtlCommand, drawbar: f64) -> StepReport {
+        let clamp = |v: f64| if v.is_finite() { v.clamp(-1.0, 1.0) } else { 0.0 };
+        let dt = self.dt;
+        let mass = self.mass();
+        let g = DVec3::new(0.0, 0.0, -GRAVITY);
+        let t = self.config.tracks.clone();
+        // 1. Cylinders, against the last step's loads.
+        self.move_cylinders(soil, clamp(cmd.lift), clamp(cmd.pitch));
+        // 2. The blade's soil wrench at its pose and true velocity.
+        let pose = self.blade_pose();
+        let edge = v3(pose.edge);
+        let forward = self.axes.col(0);
+        let v_edge = self.last_edge.map_or(forward * self.speed, |e| (edge - e) / dt);
+        let report = soil.step(pose, v_edge.to_array());
+        let on_blade = -v3(report.wrench.force);
+        // 3. Track loads.
+        self.loads = self.track_loads(on_blade);
+        let soils = [0, 1].map(|k| self.track_soil(soil, k, clamp(cmd.tracks[k]) * t.max_speed_m_s));
+        let rolling: f64 = (0..2).map(|k| self.rolling_resistance(soil, k)).sum();
+        // 4. Travel and turning, implicit (see the module docs).
+        let blade_resist = (-on_blade.dot(forward)).max(0.0);
+        let forward_resist = blade_resist + drawbar.max(0.0);
+        let along = (g * mass).dot(forward);
+        let (l, half_gauge) = (t.contact_length_m, 0.5 * t.gauge_m);
+        let inertia = self.yaw_inertia();
+        let turn_resist = (soils[0].strength + soils[1].strength) * l / 4.0;
+        let cap = 2.0 * t.max_drive_force_n + along.abs() + forward_resist + rolling;
+        let (v0, w0) = (self.speed, self.yaw_rate);
+        let (mut v, mut w) = (v0, w0);
+        for _ in 0..SOLVE_PASSES {
+            let drive = |v: f64, w: f64| {
+                (soils[0].traction(v - w * half_gauge, l), soils[1].traction(v + w * half_gauge, l))
+            };
+            v = solve_with_friction(
+                |x| {
+                    let (fl, fr) = drive(x, w);
+                    mass * (x - v0) - dt * (fl + fr + along)
+                },
+                dt * forward_resist,
+                dt * rolling,
+                v0,
+                dt * cap / mass,
+            );
+            w = solve_with_friction(
+                |x| {
+                    let (fl, fr) = drive(v, x);
+                    inertia * (x - w0) - dt * (fr - fl) * half_gauge
+                },
+                0.0,
+                dt * turn_resist,
+                w0,
+                dt * (2.0 * t.max_drive_force_n * half_gauge + turn_resist) / inertia,
+            );
+        }
+        self.speed = v;
+        self.yaw_rate = w;
+        let traction = [soils[0].traction(v - w * half_gauge, l), soils[1].traction(v + w * half_gauge, l)];
+        // 5. Move and lay the chassis on the ground under its new loads.
+        self.yaw += w * dt;
+        self.x += forward.x * v * dt;
+        self.y += forward.y * v * dt;
+        let settle = (dt / SINKAGE_LAG_S).min(1.0);
+        for k in 0..2 {
+            self.settled_loads[k] += settle * (self.loads[k] - self.settled_loads[k]);
+        }
+        self.sinkage = [0, 1].map(|k| self.track_sinkage(soil, k));
+        self.place(soil);
+        // 6. The tracks' loads compact the soil under them.
+        if soil.has_compaction() {
+            for k in 0..2 {
+                let p = self.loads[k] / (t.width_m * t.contact_length_m);
+                for o in self.track_offsets(k).collect::<Vec<_>>() {
+                    let [x, y] = self.ground_xy(o);
+                    soil.load_cell(x, y, p, t.width_m);
+                }
+            }
+        }
+        self.on_blade = on_blade;
+        self.last_edge = Some(edge);
+        let slip = [0, 1].map(|k| {
+            let ground = v + if k == 0 { -w } else { w } * half_gauge;
+            let scale = soils[k].belt.abs().max(ground.abs());
+            if scale > 1e-3 {
+                (soils[k].belt - ground) / scale
+            } else {
+                0.0
+            }
+        });
+        let limit = soils.iter().map(|s| s.strength.min(s.drive)).sum();
+        self.state = self.sense(slip, traction, limit, forward_resist + rolling, report.wrench.force);
+        report
+    }
+
+    /// Each track's normal load under the machine's weight and the soil's force on the
+    /// blade along the ground normal, shared with the roll moment of the lateral weight, N.
+    fn track_loads(&self, on_blade: DVec3) -> [f64; 2] {
+        let g = DVec3::new(0.0, 0.0, -GRAVITY) * self.mass();
+        let (left, up) = (self.axes.col(1), self.axes.col(2));
+        let weight = (-g).dot(up);
+        let normal = weight - on_blade.dot(up).clamp(-weight, BLADE_UNLOAD_SHARE * weight);
+        let roll = g.dot(left) * self.config.chassis.com_height_m / self.config.tracks.gauge_m;
+        [(0.5 * normal + roll).max(0.0), (0.5 * normal - roll).max(0.0)]
+    }
+
+    /// The lift and pitch cylinders: the commanded rates within their travel, unless the
+    /// load's moment about the pivot exceeds what the cylinder (or, pressing down, the
+    /// machine's weight) holds: then they yield at a rate that grows with the excess.
+    fn move_cylinders(&mut self, soil: &SoilWorld, lift_cmd: f64, pitch_cmd: f64) {
+        let dt = self.dt;
+        let (a, b) = (self.config.arm.clone(), self.config.blade.clone());
+        let g = DVec3::new(0.0, 0.0, -GRAVITY);
+        let axis = self.axes.col(1);
+        let pivot = self.to_world(v3(a.pivot_m));
+        let (blade_pivot, _) = self.blade_in_chassis();
+        let blade_pivot = self.to_world(blade_pivot);
+        let edge_local = self.edge_in_chassis();
+        let edge = self.to_world(edge_local);
+        // Positive raises (turns the arms the negative way about the machine's y axis).
+        let lift_load = -((edge - pivot).cross(self.on_blade)
+            + (0.5 * (pivot + blade_pivot) - pivot).cross(g * a.mass_kg)
+            + (blade_pivot - pivot).cross(g * b.mass_kg))
+        .dot(axis);
+        let pitch_load = (edge - blade_pivot).cross(self.on_blade).dot(axis);
+        let lag = (dt / RELIEF_LAG_S).min(1.0);
+        self.relief_loads[0] += lag * (lift_load - self.relief_loads[0]);
+        self.relief_loads[1] += lag * (pitch_load - self.relief_loads[1]);
+        let [lift_load, pitch_load] = self.relief_loads;
+        // Pressing the blade down lifts the machine about the rear of its tracks once the
+        // soil's push exceeds the weight's moment there.
+        let rear = 0.5 * self.config.tracks.contact_length_m;
+        let tip_force = self.mass() * GRAVITY * rear / (edge_local.x + rear).max(rear);
+        let up_limit = a.max_torque_n_m.min(tip_force * (edge_local.x - a.pivot_m[0]).max(0.1));
+        let cylinder =
+            |angle: f64, command: f64, max_rate: f64, load: f64, limits_load: [f64; 2], travel: [f64; 2]| {
+                let mut rate = command * max_rate;
+                let over = if load > 0.0 { load / limits_load[1] } else { -load / limits_load[0] };
+                if over > 1.0 && rate * load <= 0.0 {
+                    rate = load.signum() * max_rate * (over - 1.0).min(1.0);
+                }
+                (angle + rate * dt).clamp(travel[0], travel[1])
+            };
+        let lift = cylinder(
+            self.lift,
+            lift_cmd,
+            a.max_rate_rad_s,
+            lift_load,
+            [a.max_torque_n_m, up_limit],
+            a.limits_rad,
+        );
+        let pl = b.pitch_max_torque_n_m;
+        let pitch =
+            cylinder(self.pitch, pitch_cmd, b.pitch_max_rate_rad_s, pitch_load, [pl, pl], b.pitch_limits_rad);
+        let (old_lift, old_pitch) = (self.lift, self.pitch);
+        (self.lift, self.pitch) = (lift, pitch);
+        // Bedrock stops the blade: a lowering that would drive the edge into it is refused.
+        let e = self.to_world(self.edge_in_chassis());
+        let floor = soil
+            .grid
+            .cell_at(e.x, e.y)
+            .map_or(f64::NEG_INFINITY, |(ix, iy)| soil.grid.bedrock()[soil.grid.index(ix, iy)]);
+        if e.z < floor && e.z < edge.z {
+            (self.lift, self.pitch) = (old_lift, old_pitch);
+        }
+        self.rates = [(self.lift - old_lift) / dt, (self.pitch - old_pitch) / dt];
+    }
+
+    /// Track `k`'s contact: strength, drive limit, shear modulus and belt speed.
+    fn track_soil(&self, soil: &SoilWorld, k: usize, belt: f64) -> TrackSoil {
+        let t = &self.config.tracks;
+        let offsets: Vec<_> = self.track_offsets(k).collect();
+        let (mut c, mut tan, mut kk, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for o in offsets {
+            let [x, y] = self.ground_xy(o);
+            if let Some((m, s)) = soil.soil_at(x, y) {
+                c += s.cohesion;
+                tan += s.friction_angle.tan();
+                kk += soil.materials[m].material.terramechanics.shear_modulus_k_m;
+                n += 1.0;
+            }
+        }
+        // Off the grid or on bare bedrock: a hard, frictional ground.
+        let (c, tan, kk) = if n > 0.0 { (c / n, tan / n, kk / n) } else { (0.0, 0.6, 0.01) };
+        TrackSoil {
+            strength: t.width_m * t.contact_length_m * c + self.loads[k] * tan,
+            drive: t.max_drive_force_n,
+            k: kk,
+            belt,
+        }
+    }
+
+    /// Track `k`'s compaction resistance at its sinkage, N.
+    fn rolling_resistance(&self, soil: &SoilWorld, k: usize) -> f64 {
+        let [x, y] = self.ground_xy((0.0, if k == 0 { 0.5 } else { -0.5 } * self.config.tracks.gauge_m));
+        soil.soil_at(x, y).map_or(0.0, |(m, _)| {
+            compaction_resistance(
+                self.sinkage[k],
+                self.config.tracks.width_m,
+                &soil.materials[m].material.terramechanics,
+            )
         })
     }
 
-    fn sense(&self, soil: &SoilWorld, slip: [f64; 2], blade_force: [f64; 3], traction: f64, load: f64) -> CtlState {
-        let body = &self.world.bodies[self.chassis];
-        let p = body.translation();
-        let rot = body.position().rotation;
-        let fwd = rot * Vector::X;
-        let yaw = fwd.y.atan2(fwd.x);
-        let (sum, count) =
-            self.track_points().fold((0.0, 0), |(s, c), q| (s + (soil.grid.sample(q.x, q.y) - q.z), c + 1));
+    fn sense(
+        &self,
+        slip: [f64; 2],
+        traction: [f64; 2],
+        limit: f64,
+        resistance: f64,
+        force: [f64; 3],
+    ) -> CtlState {
+        let f = self.axes.col(0);
+        let l = self.axes.col(1);
         CtlState {
-            position: [p.x, p.y, p.z],
-            yaw,
-            chassis_pitch: (-fwd.z).asin(),
-            speed: body.linvel().dot(Vector::new(yaw.cos(), yaw.sin(), 0.0)),
+            position: self.origin.to_array(),
+            yaw: self.yaw,
+            chassis_pitch: f.z.asin(),
+            chassis_roll: l.z.asin(),
+            speed: self.speed,
+            yaw_rate: self.yaw_rate,
             lift: self.lift,
             pitch: self.pitch,
             rates: self.rates,
             slip,
-            sinkage: sum / count.max(1) as f64,
-            blade_force,
-            blade_pose: self.blade_pose(),
+            sinkage: self.sinkage,
+            track_load: self.loads,
             traction,
-            track_load: load,
-        }
-    }
-}
-
-#[cfg(test)]
-mod debug_tests {
-    use super::*;
-    use crate::scene::Scene;
-
-    #[test]
-    fn patch_matches_grid() {
-        let scene = Scene::load("ctl_default", &[]).unwrap();
-        let soil = SoilWorld::new(&scene, 0, None).unwrap();
-        let cfg = CtlConfig::load("ctl").unwrap();
-        let mut ctl = Ctl::new(cfg, &soil, 5.0, 0.3, 0.0, 1.0 / 60.0);
-        ctl.world.step();
-        for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (1.5, 1.2)] {
-            let (x, y) = (5.0 + dx, 0.3 + dy);
-            let ray = Ray::new(Vector::new(x, y, 5.0), Vector::new(0.0, 0.0, -1.0));
-            let hit = ctl.world.cast_ray(&ray, 10.0, true, QueryFilter::default().exclude_rigid_body(ctl.chassis));
-            let z = hit.map(|(_, t)| 5.0 - t);
-            eprintln!("({x:.1},{y:.1}) grid {:.4} sink {:.4} patch {:?}", soil.grid.sample(x, y), Ctl::bekker_sinkage(&ctl.config, &soil, x, y), z);
+            traction_limit: limit,
+            resistance,
+            blade_force: force,
+            blade_pose: self.blade_pose(),
         }
     }
 }

@@ -1,0 +1,46 @@
+//! Cost of one 1/60 s physics step of the compact track loader on `envs/ctl_default.toml`
+//! (0.1 m cells), with its blade raised (the machine alone) and cutting, and with each
+//! soil subsystem on alone: `cargo bench -p soildoze-core --bench ctl_step`. One core,
+//! all in the same run, best of 5.
+use std::hint::black_box;
+use std::time::Instant;
+
+use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::vehicle::{CtlCommand, MachineWorld};
+
+fn per_step_us(label: &str, overrides: &[(String, OverrideValue)], lift: f64) -> f64 {
+    let scene = Scene::load("ctl_default", overrides).unwrap();
+    let dt = scene.dt_s;
+    let mut best = f64::INFINITY;
+    for rep in 0..5 {
+        let mut m = MachineWorld::new(&scene, rep, None).unwrap();
+        // Arms to `lift` with the tracks stopped, then half a second of driving.
+        for _ in 0..120 {
+            let rate = ((lift - m.ctl.state.lift) / (m.ctl.config.arm.max_rate_rad_s * dt)).clamp(-1.0, 1.0);
+            m.step(&CtlCommand { tracks: [0.0; 2], lift: rate, pitch: 0.0 });
+        }
+        let cmd = CtlCommand { tracks: [0.3; 2], lift: 0.0, pitch: 0.0 };
+        for _ in 0..30 {
+            black_box(m.step(&cmd));
+        }
+        let n = 240;
+        let t = Instant::now();
+        for _ in 0..n {
+            black_box(m.step(&cmd));
+        }
+        best = best.min(t.elapsed().as_secs_f64() / n as f64);
+    }
+    println!("{label:<48} {:>8.1} us/step", best * 1e6);
+    best * 1e6
+}
+
+fn main() {
+    let off = |keys: &[&str]| keys.iter().map(|k| (k.to_string(), OverrideValue::Bool(false))).collect::<Vec<_>>();
+    println!("CTL on ctl_default (20 x 6 m, 0.1 m cells), belts at 1 m/s, dt = 1/60 s (best of 5)");
+    let alone = per_step_us("blade raised, no erosion or compaction", &off(&["erosion", "compaction"]), 0.3);
+    let cut = per_step_us("blade cutting, no erosion or compaction", &off(&["erosion", "compaction"]), 0.0);
+    per_step_us("blade cutting, compaction only", &off(&["erosion"]), 0.0);
+    per_step_us("blade cutting, erosion only", &off(&["compaction"]), 0.0);
+    let all = per_step_us("blade cutting, erosion + compaction (the scene)", &[], 0.0);
+    println!("blade's soil forces and carving: {:.0}% of the cutting step; erosion and compaction: {:.0}% of the scene's", 100.0 * (cut - alone) / cut, 100.0 * (all - cut) / all);
+}

@@ -1,0 +1,56 @@
+"""Stiff and extreme cases of SoilDoze-v0: every case stays finite and loses no soil.
+
+Soils from phi 5 to 60 deg, cohesion 0 to 200 kPa, unit weight 12 to 24 kN/m^3 and
+relative density 0 to 1; blade faces through the FEE's singular range; time steps from
+1/240 to 1/20 s; the blade slammed into the ground at full rate, pitched to its stops and
+pushed until the carrier stalls. The cases run through the report's own code
+(``soildoze.report.run_case``), so the report's table and these assertions agree.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from soildoze.report import Case, extreme_soil, run_case
+
+SPEED = 0.8  # the scene's commanded speed, m/s
+
+
+def check(case: Case) -> None:
+    """Finite throughout, no soil lost, never faster than commanded."""
+    assert case.finite
+    assert case.ledger_drift < 1e-9
+    assert 0.0 <= case.max_speed <= SPEED + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("phi", "c", "gamma", "rd"),
+    [
+        (5, 0, 12_000, 0.0),
+        (60, 0, 24_000, 1.0),
+        (30, 200_000, 20_000, 0.5),
+        (45, 50_000, 16_000, 1.0),
+    ],
+)
+def test_extreme_soils_stay_finite_and_keep_their_soil(
+    tmp_path: Path, phi: float, c: float, gamma: float, rd: float
+) -> None:
+    case = run_case("soil", 200, soil=extreme_soil(tmp_path, phi, c, gamma, rd))
+    check(case)
+    if c >= 200_000:
+        # A 200 kPa clay cut at full depth is beyond a 30 kN drawbar pull: it stalls.
+        assert case.stalled_steps > 0
+
+
+@pytest.mark.parametrize("dt", [1 / 240, 1 / 60, 1 / 20])
+def test_time_steps_from_1_240_to_1_20_stay_finite(dt: float) -> None:
+    check(run_case("dt", 120, dt_s=dt))
+
+
+@pytest.mark.parametrize("angle_deg", [40.0, 100.0, 140.0, 159.0])
+def test_blade_faces_through_the_fee_singularity_stay_finite(angle_deg: float) -> None:
+    # With delta = 20 deg and phi ~ 36 deg, delta + rho + phi >= 180 deg once the face
+    # leans forward past about 124 deg: the singular fallback carries those.
+    check(run_case("face", 120, **{"blade.angle_deg": angle_deg}))
