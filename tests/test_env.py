@@ -45,17 +45,17 @@ def test_reward_terms_sum_to_the_reward_and_the_ledger_holds() -> None:
 
 
 def test_grading_down_to_target_beats_riding_above_it() -> None:
-    """Holding the edge at the target grade removes error; riding 0.1 m above does not."""
+    """Holding the edge at the target grade removes error; riding 0.2 m above does not."""
 
-    def run(policy_depth: float) -> float:
+    def run(offset: float) -> float:
         env = gym.make("SoilDoze-v0")
         obs, _ = env.reset(seed=1)
         ret = 0.0
         for _ in range(1000):
-            above_target = obs[128 + 1]
-            # Proportional lift-rate control of the edge height over the target.
-            act = np.clip([-(above_target - policy_depth) / 0.1, 0.0], -1, 1).astype(np.float32)
-            obs, r, term, trunc, _ = env.step(act)
+            # The scripted grader (with its stall guard), aimed `offset` above the target.
+            shifted = obs.copy()
+            shifted[128 + 1] -= offset
+            obs, r, term, trunc, _ = env.step(soildoze.grade_controller(shifted))
             ret += float(r)
             if term or trunc:
                 break
@@ -82,7 +82,7 @@ def test_overrides_and_bad_kwargs() -> None:
     env = gym.make("SoilDoze-v0", soil="sand", cell_size_m=0.2)
     _, info = env.reset(seed=0)
     assert info["soil_material"].lower() == "sand"
-    assert env.unwrapped.sim.heights.shape == (20, 100)
+    assert env.unwrapped.sim.heights.shape == (20, 115)  # 4 m x 23 m at 0.2 m
     with pytest.raises(soildoze.SceneError, match="cell_size_m"):
         gym.make("SoilDoze-v0", cell_size_m=-1.0)
     with pytest.raises(ValueError, match="render_mode"):

@@ -15,14 +15,12 @@ import pytest
 
 from soildoze.report import Case, extreme_soil, run_case
 
-SPEED = 0.8  # the scene's commanded speed, m/s
-
 
 def check(case: Case) -> None:
-    """Finite throughout, no soil lost, never faster than commanded."""
+    """Finite throughout, no soil lost, never faster than energy allows."""
     assert case.finite
     assert case.ledger_drift < 1e-9
-    assert 0.0 <= case.max_speed <= SPEED + 1e-12
+    assert 0.0 <= case.max_speed <= case.speed_bound
 
 
 @pytest.mark.parametrize(
@@ -40,7 +38,7 @@ def test_extreme_soils_stay_finite_and_keep_their_soil(
     case = run_case("soil", 200, soil=extreme_soil(tmp_path, phi, c, gamma, rd))
     check(case)
     if c >= 200_000:
-        # A 200 kPa clay cut at full depth is beyond a 30 kN drawbar pull: it stalls.
+        # A 200 kPa clay cut at full depth is beyond the tracks' 40 kN drive: it stalls.
         assert case.stalled_steps > 0
 
 

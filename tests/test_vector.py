@@ -15,7 +15,7 @@ def test_make_vec_gives_the_native_env_with_next_step_autoreset() -> None:
     assert type(venv).__name__ == "SoilDozeVectorEnv"
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     obs, _ = venv.reset(seed=0)
-    assert obs.shape == (3, 137) and obs.dtype == np.float32
+    assert obs.shape == (3, 138) and obs.dtype == np.float32
     assert venv.observation_space.contains(obs)
 
 

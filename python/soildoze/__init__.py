@@ -10,8 +10,9 @@ The soil mechanics are importable directly:
 >>> sand.properties(0.5)["unit_weight"]  # N/m^3 at 50 % relative density  # doctest: +SKIP
 
 Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (heightfield
-soil with a surcharge pile) and ``SoilDozeParticles-v0`` (the disturbed soil as
-particles): ``gymnasium.make("SoilDoze-v0")``.
+soil with a surcharge pile, the blade on a compact track loader) and
+``SoilDozeParticles-v0`` (the disturbed soil as particles):
+``gymnasium.make("SoilDoze-v0")``.
 """
 
 import gymnasium as _gym
@@ -38,7 +39,10 @@ from soildoze.vector import SoilDozeVectorEnv
 
 #: Registered env ids and their scenes. The TimeLimit is twice the steps the lane takes
 #: at the commanded speed (16 m at 0.8 m/s, 15 steps/s: 300).
-ENV_IDS = {"SoilDoze-v0": "soildoze_v0", "SoilDozeParticles-v0": "soildoze_particles_v0"}
+ENV_IDS = {
+    "SoilDoze-v0": "soildoze_v0",
+    "SoilDozeParticles-v0": "soildoze_particles_v0",
+}
 
 for _id, _scene in ENV_IDS.items():
     if _id not in _gym.registry:

@@ -10,19 +10,28 @@ PROPRIO = 128
 
 
 def grade_controller(
-    obs: NDArray[np.float32], gain_m: float = 0.1, pitch_gain_rad: float = 0.2
+    obs: NDArray[np.float32],
+    gain_m: float = 0.1,
+    pitch_gain_rad: float = 0.2,
+    stall_ratio: float = 0.6,
+    slow_fraction: float = 0.5,
 ) -> NDArray[np.float32]:
-    """Holds the cutting edge at the target grade and the blade level.
+    """Holds the cutting edge at the target grade and the blade level, with a stall guard.
 
     A proportional law on what a machine senses: the lift rate command is the edge's
     height above the target over ``gain_m`` (full rate at ``gain_m`` off grade), and the
-    pitch rate command brings the pitch back to zero. It works on a single observation
-    or a batch (``(..., 137)``).
+    pitch rate command brings the pitch back to zero. The stall guard raises the blade
+    when the soil's resistance passes ``stall_ratio`` of the drawbar pull or the machine
+    slows below ``slow_fraction`` of its commanded speed (full rate 0.15 and 0.3 beyond),
+    as an operator lifts out of a cut the machine cannot push. It works on a single
+    observation or a batch (``(..., 138)``).
 
     Args:
         obs: SoilDoze-v0 observation(s).
         gain_m: edge height error, m, that commands the full lift rate.
         pitch_gain_rad: pitch error, rad, that commands the full pitch rate.
+        stall_ratio: resistance over drawbar pull at which the guard starts to lift.
+        slow_fraction: speed over the commanded speed below which the guard lifts.
 
     Returns:
         The action(s), ``(..., 2)`` float32 in [-1, 1].
@@ -30,4 +39,8 @@ def grade_controller(
     o = np.asarray(obs, dtype=np.float64)
     lift = -o[..., PROPRIO + 1] / gain_m
     pitch = -o[..., PROPRIO + 2] / pitch_gain_rad
+    guard = np.maximum(
+        (o[..., PROPRIO + 6] - stall_ratio) / 0.15, (slow_fraction - o[..., PROPRIO + 5]) / 0.3
+    )
+    lift = np.where(guard > 0.0, np.maximum(lift, guard), lift)
     return np.clip(np.stack([lift, pitch], axis=-1), -1.0, 1.0).astype(np.float32)

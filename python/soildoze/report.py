@@ -33,12 +33,19 @@ from soildoze import bench, fidelity
 
 @dataclass
 class Case:
-    """One stiff or extreme case and what it did."""
+    """One stiff or extreme case and what it did.
+
+    ``speed_bound`` is the most the machine may reach without gaining energy: the
+    commanded speed plus what rolling down the whole relief of the terrain gives, ``sqrt(v^2
+    + 2 g H)`` (its tracks brake only with the soil's grip, so a very weak soil lets it run
+    down a mound's back faster than its belts).
+    """
 
     name: str
     finite: bool
     ledger_drift: float
     max_speed: float
+    speed_bound: float
     stalled_steps: int
 
 
@@ -72,6 +79,9 @@ def extreme_soil(folder: pathlib.Path, phi_deg: float, c_pa: float, gamma: float
     return str(path)
 
 
+#: SoilDoze-v0's commanded speed, m/s (``task.speed_m_s``; the cases do not change it).
+COMMANDED_SPEED = 0.8
+
 # Slam the blade down at full rate, push, pitch to both stops, then lift out.
 SLAM = ((-1.0, 0.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, 0.0))
 
@@ -81,6 +91,9 @@ def run_case(name: str, steps: int, **make: object) -> Case:
     env = gym.make("SoilDoze-v0", **make)
     _, info = env.reset(seed=4)
     total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    heights = env.unwrapped.sim.heights
+    relief = float(heights.max() - heights.min())
+    bound = math.sqrt(COMMANDED_SPEED**2 + 2 * 9.81 * relief)
     finite, drift, vmax, stalls = True, 0.0, 0.0, 0
     for k in range(steps):
         a = np.asarray(SLAM[min(k * len(SLAM) // steps, len(SLAM) - 1)], np.float32)
@@ -96,7 +109,7 @@ def run_case(name: str, steps: int, **make: object) -> Case:
         stalls += int(info["stalled"])
         if term or trunc:
             break
-    return Case(name, finite, drift, vmax, stalls)
+    return Case(name, finite, drift, vmax, bound, stalls)
 
 
 def extreme_cases(quick: bool) -> list[Case]:
@@ -194,12 +207,12 @@ def main(argv: list[str] | None = None) -> None:
     parts += [
         "## Stiff and extreme cases (SoilDoze-v0, blade slammed, pushed, pitched to its stops)",
         "",
-        "| case | finite | ledger drift | max speed (m/s) | stalled steps |",
+        "| case | finite | ledger drift | max speed (bound), m/s | stalled steps |",
         "|---|---|---|---|---|",
     ]
     parts += [
-        f"| {c.name} | {'yes' if c.finite else 'NO'} | {c.ledger_drift:.1e} | {c.max_speed:.3f} | "
-        f"{c.stalled_steps} |"
+        f"| {c.name} | {'yes' if c.finite else 'NO'} | {c.ledger_drift:.1e} | "
+        f"{c.max_speed:.3f} ({c.speed_bound:.2f}) | {c.stalled_steps} |"
         for c in cases
     ]
     parts.append("")
@@ -227,7 +240,9 @@ def main(argv: list[str] | None = None) -> None:
     (args.out / "report.md").write_text(text)
     print(text)
     bad = [
-        c.name for c in cases if not c.finite or c.ledger_drift > 1e-9 or c.max_speed > 0.8 + 1e-9
+        c.name
+        for c in cases
+        if not c.finite or c.ledger_drift > 1e-9 or c.max_speed > c.speed_bound
     ]
     if bad or max(r.ledger for r in rows) > 1e-9:
         raise SystemExit(f"invariants broken in: {bad or 'the fidelity study ledger'}")

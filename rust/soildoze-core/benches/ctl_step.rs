@@ -35,7 +35,8 @@ fn per_step_us(label: &str, overrides: &[(String, OverrideValue)], lift: f64) ->
 }
 
 fn main() {
-    let off = |keys: &[&str]| keys.iter().map(|k| (k.to_string(), OverrideValue::Bool(false))).collect::<Vec<_>>();
+    let off =
+        |keys: &[&str]| keys.iter().map(|k| (k.to_string(), OverrideValue::Bool(false))).collect::<Vec<_>>();
     println!("CTL on ctl_default (20 x 6 m, 0.1 m cells), belts at 1 m/s, dt = 1/60 s (best of 5)");
     let alone = per_step_us("blade raised, no erosion or compaction", &off(&["erosion", "compaction"]), 0.3);
     let cut = per_step_us("blade cutting, no erosion or compaction", &off(&["erosion", "compaction"]), 0.0);

@@ -4,7 +4,8 @@
 //!
 //! Any value can be overridden by its key (`cell_size_m = 0.1`) or dotted path
 //! (`blade.slices = 4`); a table key takes a bool to switch a subsystem on (with its
-//! defaults) or off (`erosion = false`).
+//! defaults) or off (`erosion = false`; `vehicle = false` carries a task's blade on the
+//! point-mass machine instead of the scene's vehicle).
 
 use serde::{Deserialize, Serialize};
 
@@ -553,7 +554,7 @@ fn apply_override(table: &mut toml::Table, key: &str, value: &OverrideValue) -> 
 }
 
 fn is_switchable(key: &str) -> bool {
-    matches!(key, "erosion" | "compaction" | "particles")
+    matches!(key, "erosion" | "compaction" | "particles" | "vehicle")
 }
 
 /// The optional keys a scene may leave out, by table: found by overrides even when absent.

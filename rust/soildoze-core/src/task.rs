@@ -2,18 +2,21 @@
 //! at a commanded speed, its height and pitch under the agent's control, so that the lane
 //! ends at the target grade.
 //!
-//! The carrier is a point-mass machine behind the blade (the compact track loader of
-//! `vehicle::ctl` is not yet stable when its blade cuts while it drives; see its module):
-//! it drives at the lane speed while its drawbar pull exceeds the soil's resistance, is
-//! slowed and stalled by a cut it cannot push, and its lift and pitch cylinders follow
-//! rate commands within their travel and force limits (hydraulic-like: no teleporting).
-//! The blade's soil physics are the full [`SoilWorld`] of the scene.
+//! The carrier is the scene's machine: with a `[vehicle]` table, the compact track loader
+//! of [`crate::vehicle::ctl`] (tracks, slip, sinkage, arms and blade on their cylinders,
+//! the blade's height following the chassis over the ground); without one, a point-mass
+//! machine behind the blade, which drives at the lane speed while its drawbar pull exceeds
+//! the soil's resistance, is slowed and stalled by a cut it cannot push, and whose lift
+//! and pitch cylinders follow rate commands within their travel and force limits. Both
+//! are hydraulic-like (no teleporting) and stall in a cut they cannot push. The blade's
+//! soil physics are the full [`SoilWorld`] of the scene.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SimError, SimResult};
 use crate::scene::Scene;
 use crate::tool::blade::BladePose;
+use crate::vehicle::{Ctl, CtlCommand, CtlConfig};
 use crate::world::{Ledger, SoilWorld};
 
 /// `[task]` of a scene: the grading lane, the carrier and the reward.
@@ -70,7 +73,7 @@ pub struct TaskConfig {
 }
 
 /// Length of the proprioception vector (see [`GradingTask::observe`]).
-pub const PROPRIO_LEN: usize = 9;
+pub const PROPRIO_LEN: usize = 10;
 
 /// Elevations in the observation are clipped to +- this, m.
 pub const MAP_CLIP_M: f64 = 2.0;
@@ -133,6 +136,9 @@ pub struct GradingTask {
     error: f64,
     last: StepInfo,
     dt: f64,
+    /// The compact track loader, when the scene has a `[vehicle]`; the point-mass carrier
+    /// (`edge`, `pitch`, `speed`, `rates`) otherwise.
+    machine: Option<Box<Ctl>>,
 }
 
 impl GradingTask {
@@ -175,6 +181,16 @@ impl GradingTask {
         }
         let x0 = config.lane_start_x_m;
         let z0 = world.grid.sample(x0, 0.0) + config.start_edge_height_m;
+        let machine = match &scene.vehicle {
+            Some(v) => Some(Box::new(Self::place_machine(
+                CtlConfig::load(&v.model)?,
+                &world,
+                x0,
+                config.start_edge_height_m,
+                scene.dt_s,
+            ))),
+            None => None,
+        };
         let mut task = Self {
             edge: [x0, 0.0, z0],
             pitch: 0.0,
@@ -188,7 +204,12 @@ impl GradingTask {
             world,
             config,
             lane,
+            machine,
         };
+        if let Some(m) = &task.machine {
+            task.speed = m.state.speed;
+            task.edge = m.state.blade_pose.edge;
+        }
         let (volume, rms) = task.grade_errors();
         task.error = volume;
         task.initial_error = volume.max(1e-9);
@@ -199,8 +220,48 @@ impl GradingTask {
         Ok(task)
     }
 
+    /// The machine heading +x with its blade's edge at `edge_x` and `height` m above the
+    /// ground there, at rest.
+    fn place_machine(cfg: CtlConfig, world: &SoilWorld, edge_x: f64, height: f64, dt: f64) -> Ctl {
+        let above = |c: &Ctl| {
+            let e = c.blade_pose().edge;
+            e[2] - world.grid.sample(e[0], e[1]) - height
+        };
+        let mut x = edge_x;
+        let mut ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
+        // The edge's reach and height both change with the lift angle: alternate a
+        // bisection of the angle for the height with a shift of the machine for the reach.
+        for _ in 0..4 {
+            x -= ctl.blade_pose().edge[0] - edge_x;
+            let lift = ctl.state.lift;
+            ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
+            ctl.set_arms(world, lift, 0.0);
+            let [lo, hi] = ctl.config.arm.limits_rad;
+            let (mut a, mut b) = (lo, hi);
+            for _ in 0..50 {
+                let mid = 0.5 * (a + b);
+                ctl.set_arms(world, mid, 0.0);
+                if above(&ctl) < 0.0 {
+                    a = mid;
+                } else {
+                    b = mid;
+                }
+            }
+            ctl.set_arms(world, 0.5 * (a + b), 0.0);
+        }
+        ctl
+    }
+
+    /// The machine, when the scene has one.
+    pub fn machine(&self) -> Option<&Ctl> {
+        self.machine.as_deref()
+    }
+
     /// The blade's pose now.
     pub fn pose(&self) -> BladePose {
+        if let Some(m) = &self.machine {
+            return m.blade_pose();
+        }
         BladePose {
             edge: self.edge,
             yaw: 0.0,
@@ -237,34 +298,53 @@ impl GradingTask {
         let dt = self.dt;
         let mut stalled_steps = 0;
         let mut force = [0.0; 3];
-        for _ in 0..c.frame_skip {
-            let pose = self.pose();
-            let v = [self.speed, 0.0, self.rates[0]];
-            let report = self.world.step(pose, v);
-            force = report.wrench.force;
-            // Travel: the drawbar pull against the soil's passive resistance (it never
-            // pushes the carrier back), a semi-implicit step that cannot reverse it.
-            let resist = force[0].max(0.0);
-            let accel = (c.max_drawbar_pull_n - resist) / c.mass_kg;
-            self.speed = (self.speed + accel * dt).clamp(0.0, c.speed_m_s);
-            if self.speed < c.stall_speed_fraction * c.speed_m_s {
-                stalled_steps += 1;
+        if let Some(m) = self.machine.as_deref_mut() {
+            let belt = c.speed_m_s / m.config.tracks.max_speed_m_s;
+            let cmd = CtlCommand { tracks: [belt; 2], lift: a[0], pitch: a[1] };
+            for _ in 0..c.frame_skip {
+                m.step(&mut self.world, &cmd);
+                force = m.state.blade_force;
+                if m.state.speed < c.stall_speed_fraction * c.speed_m_s {
+                    stalled_steps += 1;
+                }
             }
-            // Lift: the commanded rate, unless the soil pushes the blade up harder than
-            // the cylinders hold (their relief valve); then it yields upwards.
-            let mut lift_rate = a[0] * c.max_lift_rate_m_s;
-            let push = -force[2];
-            if push > c.max_lift_force_n && lift_rate < 0.0 {
-                lift_rate = c.max_lift_rate_m_s * ((push / c.max_lift_force_n) - 1.0).min(1.0);
+            self.speed = m.state.speed;
+            self.edge = m.state.blade_pose.edge;
+            self.pitch = m.state.pitch;
+            // The edge's vertical speed from the arms' rate over their reach.
+            let (p, q) = (m.config.arm.pivot_m, m.config.arm.blade_pivot_m);
+            let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
+            self.rates = [m.state.rates[0] * reach, m.state.rates[1]];
+        } else {
+            for _ in 0..c.frame_skip {
+                let pose = self.pose();
+                let v = [self.speed, 0.0, self.rates[0]];
+                let report = self.world.step(pose, v);
+                force = report.wrench.force;
+                // Travel: the drawbar pull against the soil's passive resistance (it never
+                // pushes the carrier back), a semi-implicit step that cannot reverse it.
+                let resist = force[0].max(0.0);
+                let accel = (c.max_drawbar_pull_n - resist) / c.mass_kg;
+                self.speed = (self.speed + accel * dt).clamp(0.0, c.speed_m_s);
+                if self.speed < c.stall_speed_fraction * c.speed_m_s {
+                    stalled_steps += 1;
+                }
+                // Lift: the commanded rate, unless the soil pushes the blade up harder than
+                // the cylinders hold (their relief valve); then it yields upwards.
+                let mut lift_rate = a[0] * c.max_lift_rate_m_s;
+                let push = -force[2];
+                if push > c.max_lift_force_n && lift_rate < 0.0 {
+                    lift_rate = c.max_lift_rate_m_s * ((push / c.max_lift_force_n) - 1.0).min(1.0);
+                }
+                let ground = self.world.grid.sample(self.edge[0], self.edge[1]);
+                let bedrock = self.bedrock_at(self.edge[0]);
+                let z = (self.edge[2] + lift_rate * dt).clamp(bedrock, ground + c.max_edge_height_m);
+                let pitch = (self.pitch + a[1] * c.max_pitch_rate_rad_s * dt)
+                    .clamp(-c.pitch_limit_rad, c.pitch_limit_rad);
+                self.rates = [(z - self.edge[2]) / dt, (pitch - self.pitch) / dt];
+                self.edge = [self.edge[0] + self.speed * dt, self.edge[1], z];
+                self.pitch = pitch;
             }
-            let ground = self.world.grid.sample(self.edge[0], self.edge[1]);
-            let bedrock = self.bedrock_at(self.edge[0]);
-            let z = (self.edge[2] + lift_rate * dt).clamp(bedrock, ground + c.max_edge_height_m);
-            let pitch = (self.pitch + a[1] * c.max_pitch_rate_rad_s * dt)
-                .clamp(-c.pitch_limit_rad, c.pitch_limit_rad);
-            self.rates = [(z - self.edge[2]) / dt, (pitch - self.pitch) / dt];
-            self.edge = [self.edge[0] + self.speed * dt, self.edge[1], z];
-            self.pitch = pitch;
         }
         let (error, rms) = self.grade_errors();
         let stalled = stalled_steps * 2 > c.frame_skip;
@@ -306,8 +386,9 @@ impl GradingTask {
     ///   points evenly across the blade's width;
     /// - proprioception: edge height above the ground just ahead, edge height above the
     ///   target (m), pitch (rad), lift rate (m/s), pitch rate (rad/s), speed over the
-    ///   commanded one, stall ratio (soil resistance over the drawbar pull), and the soil's
-    ///   force along travel and up over the drawbar pull; each clipped to +-[`MAP_CLIP_M`].
+    ///   commanded one, stall ratio (soil resistance over the drawbar pull), the soil's
+    ///   force along travel and up over the drawbar pull, and the tracks' mean slip (0 on
+    ///   the point-mass carrier); each clipped to +-[`MAP_CLIP_M`].
     pub fn observe(&self, out: &mut [f64]) {
         let c = &self.config;
         let g = &self.world.grid;
@@ -338,6 +419,7 @@ impl GradingTask {
             f[0].max(0.0) / p,
             f[0] / p,
             f[2] / p,
+            self.machine.as_ref().map_or(0.0, |m| 0.5 * (m.state.slip[0] + m.state.slip[1])),
         ];
         let base = c.map_ahead * c.map_across;
         for (k, v) in proprio.into_iter().enumerate() {

@@ -87,6 +87,18 @@ fn info_dict<'py>(py: Python<'py>, task: &GradingTask, s: &StepInfo) -> PyResult
         d.set_item("soil_void_ratio", p.void_ratio)?;
         d.set_item("soil_relative_density", p.relative_density)?;
     }
+    // The machine's state, when the scene has one.
+    if let Some(m) = task.machine() {
+        let c = &m.state;
+        d.set_item("chassis_position_m", c.position.to_vec())?;
+        d.set_item("chassis_yaw_pitch_roll_rad", vec![c.yaw, c.chassis_pitch, c.chassis_roll])?;
+        d.set_item("arm_lift_rad", c.lift)?;
+        d.set_item("track_slip", c.slip.to_vec())?;
+        d.set_item("track_sinkage_m", c.sinkage.to_vec())?;
+        d.set_item("track_load_n", c.track_load.to_vec())?;
+        d.set_item("track_traction_n", c.traction.to_vec())?;
+        d.set_item("traction_limit_n", c.traction_limit)?;
+    }
     Ok(d)
 }
 

@@ -230,7 +230,8 @@ pub struct CtlState {
     /// compaction resistance and any drawbar load, N.
     pub resistance: f64,
     /// Tool force on the soil, world, N (FEE sign convention: the blade feels its
-    /// negative).
+    /// negative): the FEE's failure force while the blade advances, the share of it that
+    /// holds a stalled machine.
     pub blade_force: [f64; 3],
     /// The blade's pose.
     pub blade_pose: BladePose,
@@ -355,6 +356,8 @@ pub struct Ctl {
     axes: DMat3,
     /// The soil's force on the blade in the last step, world, N.
     on_blade: DVec3,
+    /// The share of the soil's failure force that resisted in the last step.
+    blade_share: f64,
     last_edge: Option<DVec3>,
     dt: f64,
     /// The last step's state.
@@ -386,6 +389,7 @@ impl Ctl {
             origin: DVec3::ZERO,
             axes: DMat3::IDENTITY,
             on_blade: DVec3::ZERO,
+            blade_share: 1.0,
             last_edge: None,
             dt,
             state: CtlState::default(),
@@ -547,6 +551,25 @@ impl Ctl {
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
+    /// Puts the arms at `lift` and the blade at `pitch` (rad, within their travel) at once:
+    /// for setting up a run, not during one (the cylinders move at their rates).
+    pub fn set_arms(&mut self, soil: &SoilWorld, lift: f64, pitch: f64) {
+        let [lo, hi] = self.config.arm.limits_rad;
+        let [plo, phi] = self.config.blade.pitch_limits_rad;
+        self.lift = lift.clamp(lo, hi);
+        self.pitch = pitch.clamp(plo, phi);
+        self.rates = [0.0; 2];
+        self.last_edge = None;
+        self.place(soil);
+        self.state = self.sense(
+            self.state.slip,
+            self.state.traction,
+            self.state.traction_limit,
+            self.state.resistance,
+            [0.0; 3],
+        );
+    }
+
     /// The step length, s.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -574,13 +597,16 @@ impl Ctl {
         let forward = self.axes.col(0);
         let v_edge = self.last_edge.map_or(forward * self.speed, |e| (edge - e) / dt);
         let report = soil.step(pose, v_edge.to_array());
-        let on_blade = -v3(report.wrench.force);
+        // The FEE is the force at which the soil fails: the most it resists with. Held
+        // short of failure (the machine stalled), it resists with what holds the machine,
+        // in the same direction: the share found by last step's travel solve.
+        let failure = -v3(report.wrench.force);
         // 3. Track loads.
-        self.loads = self.track_loads(on_blade);
+        self.loads = self.track_loads(failure * self.blade_share);
         let soils = [0, 1].map(|k| self.track_soil(soil, k, clamp(cmd.tracks[k]) * t.max_speed_m_s));
         let rolling: f64 = (0..2).map(|k| self.rolling_resistance(soil, k)).sum();
         // 4. Travel and turning, implicit (see the module docs).
-        let blade_resist = (-on_blade.dot(forward)).max(0.0);
+        let blade_resist = (-failure.dot(forward)).max(0.0);
         let forward_resist = blade_resist + drawbar.max(0.0);
         let along = (g * mass).dot(forward);
         let (l, half_gauge) = (t.contact_length_m, 0.5 * t.gauge_m);
@@ -617,6 +643,18 @@ impl Ctl {
         self.speed = v;
         self.yaw_rate = w;
         let traction = [soils[0].traction(v - w * half_gauge, l), soils[1].traction(v + w * half_gauge, l)];
+        // What the soil resisted with: all of the failure force while the blade advances,
+        // none while it backs away, and at rest what holds the machine (the blade before
+        // a drawbar load).
+        self.blade_share = if blade_resist <= 0.0 || v < 0.0 {
+            0.0
+        } else if v > 0.0 {
+            1.0
+        } else {
+            let need = mass * v0 / dt + traction[0] + traction[1] + along;
+            need.clamp(0.0, blade_resist) / blade_resist
+        };
+        let on_blade = failure * self.blade_share;
         // 5. Move and lay the chassis on the ground under its new loads.
         self.yaw += w * dt;
         self.x += forward.x * v * dt;
@@ -649,7 +687,7 @@ impl Ctl {
             }
         });
         let limit = soils.iter().map(|s| s.strength.min(s.drive)).sum();
-        self.state = self.sense(slip, traction, limit, forward_resist + rolling, report.wrench.force);
+        self.state = self.sense(slip, traction, limit, forward_resist + rolling, (-on_blade).to_array());
         report
     }
 

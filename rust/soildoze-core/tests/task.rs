@@ -1,0 +1,69 @@
+//! The grading task with each carrier: the scripted feedback on the edge's height grades
+//! the lane, stays finite and loses no soil; the compact track loader stalls where the
+//! point-mass carrier's drawbar pull would too.
+
+use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::task::{GradingTask, PROPRIO_LEN};
+
+/// The scripted law of `soildoze.grade_controller`: lift against the edge's height above
+/// the target, pitch back to zero.
+fn scripted(obs: &[f64]) -> [f64; 2] {
+    let p = obs.len() - PROPRIO_LEN;
+    [(-obs[p + 1] / 0.1).clamp(-1.0, 1.0), (-obs[p + 2] / 0.2).clamp(-1.0, 1.0)]
+}
+
+/// SoilDoze-v0's scene with its compact track loader, or with the point-mass carrier.
+fn load(machine: bool) -> Scene {
+    let off = [("vehicle".to_string(), OverrideValue::Bool(false))];
+    Scene::load("soildoze_v0", if machine { &[] } else { &off }).unwrap()
+}
+
+/// Runs an episode (at most 600 steps) and returns (return, final RMS error, steps).
+fn episode(machine: bool, seed: u64, policy: impl Fn(&[f64]) -> [f64; 2]) -> (f64, f64, usize) {
+    let scene = load(machine);
+    let mut task = GradingTask::new(&scene, seed, None).unwrap();
+    let total0 = task.ledger().total();
+    let mut obs = vec![0.0; task.observation_len()];
+    let mut ret = 0.0;
+    for step in 0..600 {
+        task.observe(&mut obs);
+        assert!(obs.iter().all(|v| v.is_finite()), "non-finite observation at step {step}");
+        let info = task.step(policy(&obs));
+        let r = info.reward.total();
+        assert!(r.is_finite());
+        ret += r;
+        let drift = (info.ledger.total() - total0).abs();
+        assert!(drift < 1e-9 * total0, "ledger drifted by {drift} m^3");
+        if info.terminated {
+            return (ret, info.rms_error, step + 1);
+        }
+    }
+    (ret, task.last().rms_error, 600)
+}
+
+#[test]
+fn the_scripted_grader_grades_the_lane_with_either_carrier() {
+    for scene in [true, false] {
+        for seed in 0..3 {
+            let (_, rms0, _) = episode(scene, seed, |_| [1.0, 0.0]);
+            let (ret, rms, steps) = episode(scene, seed, scripted);
+            eprintln!(
+                "machine {scene} seed {seed}: return {ret:.3}, rms {rms:.4} (raised blade {rms0:.4}), {steps} steps"
+            );
+            assert!(ret > 0.2, "machine {scene} seed {seed}: return {ret}");
+            assert!(rms < 0.7 * rms0, "machine {scene} seed {seed}: rms {rms} vs {rms0} untouched");
+        }
+    }
+}
+
+#[test]
+fn the_machine_carries_the_blade_along_the_lane() {
+    let task = GradingTask::new(&load(true), 0, None).unwrap();
+    let m = task.machine().expect("the CTL scene has a machine");
+    let edge = m.state.blade_pose.edge;
+    assert!((edge[0] - task.config.lane_start_x_m).abs() < 1e-3, "edge starts at x = {}", edge[0]);
+    let above = edge[2] - task.world.grid.sample(edge[0], edge[1]);
+    assert!((above - task.config.start_edge_height_m).abs() < 1e-3, "edge starts {above} m above the ground");
+    let point = GradingTask::new(&load(false), 0, None).unwrap();
+    assert!(point.machine().is_none());
+}
