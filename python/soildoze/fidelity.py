@@ -1,7 +1,8 @@
 """Error against run time of the soil model's fidelity knobs: ``python -m soildoze.fidelity``.
 
-For each knob (cell size, physics time step, blade slices), every other value at the scene
-default, it runs the blade rig and reports:
+For each knob (cell size, physics time step, blade slices, erosion iterations, particle
+radius and substeps), every other value at the scene default, it runs the blade rig and
+reports:
 
 * ``fee_err``: in ``blade_fee`` (flat ground, surcharge off), the relative error of the mean
   horizontal force over the first 0.5 m of a 0.1 m cut against ``soildoze.fee(...) * width``;
@@ -9,12 +10,14 @@ default, it runs the blade rig and reports:
   the relative error of the mean horizontal force over the run against the finest setting of
   that knob;
 * ``terrain_rms_m``: the RMS difference of the final height grid against the finest setting
-  (where the grids match, i.e. not across cell sizes);
+  (across cell sizes, the finest grid block-averaged onto the coarser one's cells);
 * ``ledger``: the largest relative change of the soil ledger over both runs;
 * ``cost``: wall time of the ``blade_default`` run per simulated second, microseconds.
 
 The particle knobs (``particles.radius_m``, ``particles.substeps``) are measured in
-``blade_particles`` instead of ``blade_default`` and have no ``fee_err``.
+``blade_particles`` instead of ``blade_default``; they and ``erosion.max_iterations`` have
+no ``fee_err`` (``blade_fee`` has neither particles nor erosion). :func:`scene_default`
+reads each knob's default from its scene file.
 
 It prints a Markdown table and saves ``fidelity.md`` and a PNG plot of error against cost
 into ``--out`` (default ``out/fidelity``).
@@ -25,6 +28,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 import time
+import tomllib
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,17 +40,24 @@ KNOBS: dict[str, list[Any]] = {
     "cell_size_m": [0.2, 0.1, 0.05, 0.025],
     "dt_s": [1 / 30, 1 / 60, 1 / 120, 1 / 240],
     "slices": [1, 2, 5, 10, 20],
+    "erosion.max_iterations": [1, 2, 4, 8, 16],
     "particles.radius_m": [0.05, 0.035, 0.025],
     "particles.substeps": [1, 2, 4],
 }
+# Two values per knob, the scene default among them.
 QUICK_KNOBS: dict[str, list[Any]] = {
-    "cell_size_m": [0.2, 0.1],
-    "dt_s": [1 / 30, 1 / 60],
+    "cell_size_m": [0.1, 0.05],
+    "dt_s": [1 / 60, 1 / 120],
     "slices": [2, 10],
+    "erosion.max_iterations": [1, 4],
     "particles.substeps": [1, 2],
 }
 # Particle knobs are measured in the particle scene; the others in the default one.
 PARTICLE_SCENE, DEFAULT_SCENE = "blade_particles", "blade_default"
+# Knobs the FEE-only scene lacks (no particles, no erosion): no ``fee_err``.
+NOT_IN_FEE_SCENE = ("particles.", "erosion.")
+# The scene paths of the knobs given by their leaf name.
+SCENE_PATHS = {"cell_size_m": "grid.cell_size_m", "slices": "blade.slices"}
 DEPTH_M, SPEED_M_S = 0.1, 0.5
 
 
@@ -70,19 +81,57 @@ def _ledger_error(run: dict[str, Any]) -> float:
     return abs(after - before) / before
 
 
+def scene_of(knob: str) -> str:
+    """The blade-rig scene a knob is measured in."""
+    return PARTICLE_SCENE if knob.startswith("particles.") else DEFAULT_SCENE
+
+
+def scene_default(knob: str, scene: str | None = None) -> Any:
+    """The value a scene file gives ``knob`` (a leaf name or a dotted path).
+
+    Args:
+        knob: The knob, as passed to ``soildoze.BladeRig`` or ``gym.make``.
+        scene: An embedded scene's name; by default the one :func:`scene_of` measures
+            the knob in.
+
+    Returns:
+        The value in the scene's TOML.
+
+    Raises:
+        KeyError: The scene does not set the knob.
+    """
+    node: Any = tomllib.loads(soildoze.asset(f"{scene or scene_of(knob)}.toml"))
+    for part in SCENE_PATHS.get(knob, knob).split("."):
+        node = node[part]
+    return node
+
+
+def terrain_rms(heights: Any, finest: Any) -> float:
+    """RMS difference of two final height grids, m.
+
+    Where the grids differ in cell size by a whole factor, the finer one is block-averaged
+    onto the coarser one's cells; otherwise (no common cells) NaN.
+    """
+    if heights.shape != finest.shape:
+        fy, fx = (f // c for f, c in zip(finest.shape, heights.shape, strict=True))
+        if fy < 1 or (fy * heights.shape[0], fx * heights.shape[1]) != finest.shape:
+            return float("nan")
+        finest = finest.reshape(heights.shape[0], fy, heights.shape[1], fx).mean(axis=(1, 3))
+    return float(np.sqrt(np.mean((heights - finest) ** 2)))
+
+
 def measure(knob: str, value: Any, duration_s: float) -> Row:
     """Runs the scenes with one knob set and returns its figures."""
     kwargs = {knob: value}
-    particle_knob = knob.startswith("particles.")
     fee_err, ledgers = float("nan"), []
-    if not particle_knob:
+    if not knob.startswith(NOT_IN_FEE_SCENE):
         fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **kwargs)
         run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
         first = (run["x"] - run["x"][0]) <= 0.5
         analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
         fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
         ledgers.append(_ledger_error(run))
-    rig = soildoze.BladeRig(PARTICLE_SCENE if particle_knob else DEFAULT_SCENE, seed=0, **kwargs)
+    rig = soildoze.BladeRig(scene_of(knob), seed=0, **kwargs)
     start = time.perf_counter()
     full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
     wall = time.perf_counter() - start
@@ -99,14 +148,13 @@ def study(knobs: dict[str, list[Any]], duration_s: float) -> list[Row]:
         finest = measured[-1]  # values are listed coarse to fine
         for r in measured:
             r.ref_err = abs(r.mean_fx / finest.mean_fx - 1.0)
-            # Final terrain: RMS height difference, where the grids match (not cell size).
-            if r.heights.shape == finest.heights.shape:
-                r.terrain_err = float(np.sqrt(np.mean((r.heights - finest.heights) ** 2)))
+            r.terrain_err = terrain_rms(r.heights, finest.heights)
         rows.extend(measured)
     return rows
 
 
-def _fmt(knob: str, value: Any) -> str:
+def fmt_value(knob: str, value: Any) -> str:
+    """A knob's value as the tables show it (time steps as ``1/N``)."""
     if knob == "dt_s":
         return f"1/{round(1 / value)}"
     return f"{value:g}"
@@ -119,7 +167,7 @@ def table(rows: list[Row]) -> str:
     for r in rows:
         fee = "n/a" if np.isnan(r.fee_err) else f"{r.fee_err:.2e}"
         terrain = "n/a" if np.isnan(r.terrain_err) else f"{r.terrain_err:.1e}"
-        lines.append(f"| {r.knob} | {_fmt(r.knob, r.value)} | {fee} | {r.ref_err:.2e} | "
+        lines.append(f"| {r.knob} | {fmt_value(r.knob, r.value)} | {fee} | {r.ref_err:.2e} | "
                      f"{terrain} | {r.ledger:.1e} | {r.cost_us:,.0f} |")
     return "\n".join(lines)
 
@@ -139,8 +187,8 @@ def plot(rows: list[Row], path: pathlib.Path) -> None:
         err = [max(r.ref_err, 1e-6) for r in sel]
         ax.plot(cost, err, marker="o", label=knob)
         for r, c, e in zip(sel, cost, err, strict=True):
-            ax.annotate(_fmt(r.knob, r.value), (c, e), textcoords="offset points", xytext=(4, 4),
-                        fontsize=8)
+            ax.annotate(fmt_value(r.knob, r.value), (c, e), textcoords="offset points",
+                        xytext=(4, 4), fontsize=8)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("cost, us of wall time per simulated second")
