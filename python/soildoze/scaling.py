@@ -1,0 +1,225 @@
+"""How the cost of a step grows with what it touches: ``python -m soildoze.scaling [--quick]``.
+
+Each case grows one quantity, everything else at the scene's value, and times a step:
+
+* ``blade width`` (``blade.width_m`` of ``SoilDoze-v0``): the blade cuts, and the lane
+  holds, more cells; the cost should grow with it;
+* ``lane length`` (``task.lane_end_x_m``, the grid lengthened with the lane): the blade
+  touches the same cells per step, so the cost of a step should not grow;
+* ``grid extent`` (``grid.length_m`` and ``grid.width_m`` at the scene's 0.1 m cells, the
+  lane fixed; mounds and ruts off, so the lane's ground is the same in every case):
+  nothing the blade touches changes, so the cost should stay flat;
+* ``particles`` (``particles.radius_m`` of the ``blade_particles`` rig, whose 1/60 s step
+  reports the particles alive; the env does not): the cost should grow with their count.
+
+An env step is timed alone (not the scripted baseline that chooses its action), over the
+first steps of the lane, the fastest of a few repeats (the machine is shared). Prints a
+Markdown table and saves ``scaling.md`` and ``scaling.png`` into ``--out`` (default
+``out/scaling``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import soildoze
+from soildoze import fidelity
+
+ENV_SCENE = "soildoze_v0"
+
+
+@dataclass
+class Point:
+    """One case's setting and its cost."""
+
+    case: str
+    value: float
+    unit: str
+    size: float  # the quantity grown, relative to the scene's own (1 = the scene)
+    grid_cells: int
+    us_per_step: float
+    particles: float = float("nan")  # mean particles alive (particle case only)
+
+
+def env_step_us(steps: int, repeats: int, **make: Any) -> tuple[float, int]:
+    """Mean wall time of one ``SoilDoze-v0`` env step under the scripted baseline.
+
+    Args:
+        steps: Env steps timed per repeat (fewer if the episode ends first).
+        repeats: Repeats from the same seed; the fastest counts.
+        **make: Keyword arguments of ``gym.make`` (scene overrides).
+
+    Returns:
+        Microseconds per env step and the number of grid cells.
+    """
+    env = gym.make("SoilDoze-v0", **make)
+    best = math.inf
+    for _ in range(repeats):
+        obs, _ = env.reset(seed=2)
+        spent, n = 0.0, 0
+        for _ in range(steps):
+            action = soildoze.grade_controller(obs)
+            start = time.perf_counter()
+            obs, _, term, trunc, _ = env.step(action)
+            spent += time.perf_counter() - start
+            n += 1
+            if term or trunc:
+                break
+        best = min(best, spent / n)
+    cells = int(env.unwrapped.sim.heights.size)
+    env.close()
+    return best * 1e6, cells
+
+
+def env_cases(quick: bool) -> list[Point]:
+    """Blade width, lane length and grid extent of ``SoilDoze-v0``."""
+    steps, repeats = (40, 1) if quick else (120, 3)
+    width = float(fidelity.scene_default("blade.width_m", ENV_SCENE))
+    start = float(fidelity.scene_default("task.lane_start_x_m", ENV_SCENE))
+    end = float(fidelity.scene_default("task.lane_end_x_m", ENV_SCENE))
+    length = float(fidelity.scene_default("grid.length_m", ENV_SCENE))
+    grid_w = float(fidelity.scene_default("grid.width_m", ENV_SCENE))
+    lane, margin = end - start, length - end
+    points = []
+    for w in (1.0, 2.0) if quick else (0.5, 1.0, 2.0, 3.5):
+        us, cells = env_step_us(steps, repeats, **{"blade.width_m": w})
+        points.append(Point("blade width", w, "m", w / width, cells, us))
+    for k in (1, 2) if quick else (0.5, 1, 2, 4):
+        make = {"task.lane_end_x_m": start + k * lane, "grid.length_m": start + k * lane + margin}
+        us, cells = env_step_us(steps, repeats, **make)
+        points.append(Point("lane length", k * lane, "m", k, cells, us))
+    flat = {"terrain.mounds.count": 0, "terrain.ruts.count": 0}
+    cells0 = None
+    for k in (1, 2) if quick else (1, 2, 4):
+        make = {**flat, "grid.length_m": k * length, "grid.width_m": k * grid_w}
+        us, cells = env_step_us(steps, repeats, **make)
+        cells0 = cells0 or cells
+        points.append(Point("grid extent", cells, "cells", cells / cells0, cells, us))
+    return points
+
+
+def particle_cases(quick: bool) -> list[Point]:
+    """The ``blade_particles`` rig's 1/60 s step against the particles alive."""
+    radii = (0.07, 0.05) if quick else (0.07, 0.05, 0.035, 0.025)
+    duration = 0.5 if quick else 3.0
+    points, count0 = [], None
+    for r in radii:
+        rig = soildoze.BladeRig(fidelity.PARTICLE_SCENE, seed=0, **{"particles.radius_m": r})
+        start = time.perf_counter()
+        run = rig.run(depth=fidelity.DEPTH_M, speed=fidelity.SPEED_M_S, duration=duration)
+        wall = time.perf_counter() - start
+        alive = float(np.mean(run["particles"]))
+        count0 = count0 or max(alive, 1.0)
+        points.append(
+            Point("particles", r, "m radius", alive / count0, int(rig.heights.size),
+                  wall / len(run["t"]) * 1e6, alive)
+        )
+    return points
+
+
+def study(quick: bool) -> list[Point]:
+    """Every case, env cases first."""
+    return env_cases(quick) + particle_cases(quick)
+
+
+def slope(points: list[Point]) -> float:
+    """Log-log slope of cost against the quantity grown: ~0 flat, ~1 proportional."""
+    x = np.log([p.size for p in points])
+    y = np.log([p.us_per_step for p in points])
+    if np.ptp(x) == 0:
+        return float("nan")
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def cases(points: list[Point]) -> dict[str, list[Point]]:
+    """The points grouped by case, in the order measured."""
+    out: dict[str, list[Point]] = {}
+    for p in points:
+        out.setdefault(p.case, []).append(p)
+    return out
+
+
+def table(points: list[Point]) -> str:
+    """The Markdown table: every point, then one line of growth per case."""
+    lines = [
+        "| case | value | relative size | grid cells | particles alive | us per step | "
+        "cost vs first |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for case, group in cases(points).items():
+        first = group[0].us_per_step
+        for p in group:
+            alive = "-" if np.isnan(p.particles) else f"{p.particles:,.0f}"
+            value = f"{p.value:,.0f}" if p.unit == "cells" else f"{p.value:g} {p.unit}"
+            lines.append(
+                f"| {case} | {value} | {p.size:.2f}x | {p.grid_cells:,} | {alive} | "
+                f"{p.us_per_step:,.0f} | {p.us_per_step / first:.2f}x |"
+            )
+    lines += ["", "| case | quantity grown | step cost grew | log-log slope |", "|---|---|---|---|"]
+    for case, group in cases(points).items():
+        grown = group[-1].size / group[0].size
+        cost = group[-1].us_per_step / group[0].us_per_step
+        lines.append(f"| {case} | {grown:.1f}x | {cost:.2f}x | {slope(group):.2f} |")
+    return "\n".join(lines)
+
+
+def plot(points: list[Point], path: pathlib.Path) -> None:
+    """Saves step cost against the quantity grown (log-log, both relative to the first)."""
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    top = 1.0
+    for case, group in cases(points).items():
+        x0, y0 = group[0].size, group[0].us_per_step
+        x = [p.size / x0 for p in group]
+        y = [p.us_per_step / y0 for p in group]
+        top = max(top, *x)
+        where = "blade_particles rig" if case == "particles" else "SoilDoze-v0"
+        ax.plot(x, y, marker="o", label=f"{case} ({where})")
+    ref = np.geomspace(1.0, top, 20)
+    ax.plot(ref, ref, "k:", lw=1, label="proportional")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="flat")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_xlabel("quantity grown, relative to the smallest case")
+    ax.set_ylabel("wall time per step, relative")
+    ax.set_title("SoilDoze: step cost against what it touches")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Runs the cases and writes the table and the plot."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="two settings per case, short runs")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/scaling"))
+    args = parser.parse_args(argv)
+    points = study(args.quick)
+    text = table(points)
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scaling.md").write_text(text + "\n")
+    plot(points, args.out / "scaling.png")
+    print(f"\nwrote {args.out / 'scaling.md'} and {args.out / 'scaling.png'}")
+
+
+if __name__ == "__main__":
+    main()
