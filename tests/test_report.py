@@ -13,10 +13,18 @@ def test_quick_report_holds_its_invariants(tmp_path: Path) -> None:
     text = (tmp_path / "report.md").read_text()
     for section in (
         "Error against run time",
+        "erosion.max_iterations",
+        "Pareto",
+        "Cost scaling",
         "Stiff and extreme cases",
         "Subsystems on and off",
         "Throughput",
     ):
         assert section in text
     assert "| NO |" not in text
-    assert (tmp_path / "fidelity.png").stat().st_size > 1000
+    for png in ("fidelity.png", "pareto.png", "scaling.png"):
+        assert (tmp_path / png).stat().st_size > 1000
+    # One line per knob on why its default was chosen, each from measured numbers.
+    reasons = [line for line in text.splitlines() if line.startswith("- `")]
+    assert len(reasons) == 6
+    assert all("ms per simulated s" in line for line in reasons)

@@ -2,13 +2,18 @@
 
 Writes ``report.md`` and PNG plots into ``--out`` (default ``out/report``):
 
-1. error against run time of the soil model's fidelity knobs (``soildoze.fidelity``) and
-   of the env's control frame skip (final grade error of the scripted baseline against
-   the finest setting, wall time per simulated second);
-2. stiff and extreme cases of ``SoilDoze-v0`` (soils, time steps, blade faces through the
+1. error against run time of the soil model's fidelity knobs (``soildoze.fidelity``: cell
+   size, dt, blade slices, erosion iterations, particle radius and substeps) and of the
+   env's control frame skip (final grade and terrain error of the scripted baseline
+   against the finest setting, wall time per simulated second);
+2. a Pareto plot of every knob's error against its cost, the scene defaults marked, and
+   one line per knob on why its default was chosen, from the numbers just measured;
+3. how the cost of a step grows with blade width, lane length, grid extent and particle
+   count (``soildoze.scaling``);
+4. stiff and extreme cases of ``SoilDoze-v0`` (soils, time steps, blade faces through the
    FEE singularity, slammed blades): finite, no soil lost, no speed gained;
-3. the cost of each subsystem (erosion, compaction, particles) on and off;
-4. throughput of every registered id, one env and the native vector env at 1 and 2
+5. the cost of each subsystem (erosion, compaction, particles) on and off;
+6. throughput of every registered id, one env and the native vector env at 1 and 2
    threads, beside Gymnasium's MuJoCo ``Ant-v5`` and ``HalfCheetah-v5`` when installed.
 
 ``--quick`` runs a reduced study in well under two minutes (the test suite runs it and
@@ -23,12 +28,14 @@ import pathlib
 import tempfile
 import time
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 
 import soildoze
-from soildoze import bench, fidelity
+from soildoze import bench, fidelity, scaling
 
 
 @dataclass
@@ -118,10 +125,21 @@ def extreme_cases(quick: bool) -> list[Case]:
     return cases
 
 
-def grade_run(steps_per_s: float | None = None, **make: object) -> tuple[float, float, float]:
-    """Scripted baseline over one lane: (final RMS grade error, wall s per sim s, steps/s)."""
+class GradeRun(NamedTuple):
+    """One lane of the scripted baseline in ``SoilDoze-v0``."""
+
+    rms_error_m: float  # final RMS grade error
+    wall_per_sim_s: float  # wall s per simulated s
+    steps_per_s: float  # env steps per wall s
+    heights: NDArray[np.float64]  # the final height grid
+    ledger: float  # relative change of the soil ledger (domain + spilled) over the lane
+
+
+def grade_run(**make: object) -> GradeRun:
+    """Runs the scripted baseline over one lane of ``gym.make("SoilDoze-v0", **make)``."""
     env = gym.make("SoilDoze-v0", **make)
-    obs, _ = env.reset(seed=2)
+    obs, info = env.reset(seed=2)
+    total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     sim = env.unwrapped.sim
     start, n = time.perf_counter(), 0
     while True:
@@ -130,22 +148,171 @@ def grade_run(steps_per_s: float | None = None, **make: object) -> tuple[float, 
         if term or trunc:
             break
     wall = time.perf_counter() - start
-    return info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall
+    total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    return GradeRun(
+        info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall, sim.heights.copy(),
+        abs(total - total0) / total0,
+    )
 
 
-def frame_skip_study(quick: bool) -> list[tuple[int, float, float]]:
-    """(frame skip, |RMS error - finest's|, wall per sim s) under the scripted baseline."""
+@dataclass
+class Setting:
+    """One setting of a fidelity knob: its errors against the knob's finest and its cost."""
+
+    value: Any
+    label: str
+    force_err: float  # relative error of the mean blade force (NaN: not measured)
+    terrain_err: float  # RMS error of the final height grid, m
+    ledger: float  # largest relative change of the soil ledger
+    cost_ms: float  # wall ms per simulated s
+
+
+@dataclass
+class Knob:
+    """A fidelity knob's settings, coarse to fine (the last is the reference)."""
+
+    name: str
+    where: str
+    default: Any
+    settings: list[Setting]
+    extra: str = ""  # a further error the knob reports, named in ``reason``
+
+    def default_index(self) -> int | None:
+        """Index of the scene's default among the settings (None: not measured)."""
+        for i, s in enumerate(self.settings):
+            if math.isclose(float(s.value), float(self.default), rel_tol=1e-9):
+                return i
+        return None
+
+
+def frame_skip_study(quick: bool) -> tuple[Knob, list[tuple[int, float, float, float]]]:
+    """Control frame skip under the scripted baseline, against frame skip 1.
+
+    Returns:
+        The knob (terrain error of the final grid over the whole map) and rows of
+        (frame skip, |final RMS grade error - frame skip 1's|, terrain RMS m, wall per sim s).
+    """
     skips = [8, 4, 1] if quick else [16, 8, 4, 2, 1]
-    runs = [(k, *grade_run(**{"task.frame_skip": k})[:2]) for k in skips]
-    finest = runs[-1][1]
-    return [(k, abs(rms - finest), cost) for k, rms, cost in runs]
+    runs = [grade_run(**{"task.frame_skip": k}) for k in skips]
+    finest = runs[-1]
+    rows = [
+        (k, abs(r.rms_error_m - finest.rms_error_m),
+         fidelity.terrain_rms(r.heights, finest.heights), r.wall_per_sim_s)
+        for k, r in zip(skips, runs, strict=True)
+    ]
+    settings = [
+        Setting(k, str(k), float("nan"), terrain, r.ledger, cost * 1e3)
+        for (k, _, terrain, cost), r in zip(rows, runs, strict=True)
+    ]
+    default = fidelity.scene_default("task.frame_skip", "soildoze_v0")
+    return Knob("task.frame_skip", "SoilDoze-v0", default, settings), rows
+
+
+def rig_knobs(rows: list[fidelity.Row]) -> list[Knob]:
+    """The fidelity study's rows as knobs, each with its scene default."""
+    knobs = []
+    for name in dict.fromkeys(r.knob for r in rows):
+        sel = [r for r in rows if r.knob == name]
+        settings = [
+            Setting(r.value, fidelity.fmt_value(name, r.value), r.ref_err, r.terrain_err,
+                    r.ledger, r.cost_us / 1e3)
+            for r in sel
+        ]
+        scene = fidelity.scene_of(name)
+        knobs.append(Knob(name, scene, fidelity.scene_default(name), settings))
+    return knobs
+
+
+def _errors(s: Setting) -> str:
+    force = "" if math.isnan(s.force_err) else f"force error {s.force_err:.1e}, "
+    terrain = "terrain n/a" if math.isnan(s.terrain_err) else f"terrain error {s.terrain_err:.1e} m"
+    return force + terrain
+
+
+def _change(new: float, old: float, what: str, unit: str = "") -> str:
+    if math.isnan(new) or math.isnan(old):
+        return ""
+    return f"{abs(old - new):.1e}{unit} {'less' if new <= old else 'more'} {what}"
+
+
+def reason(knob: Knob) -> str:
+    """Why the default was chosen, in the measured numbers (one Markdown line)."""
+    i = knob.default_index()
+    shown = fidelity.fmt_value(knob.name, knob.default)
+    head = f"- `{knob.name}` ({knob.where}), default {shown}"
+    if i is None:
+        return f"{head}: not among the settings measured."
+    s = knob.settings[i]
+    line = f"{head}: {_errors(s)} at {s.cost_ms:,.1f} ms per simulated s"
+    if i + 1 < len(knob.settings):
+        n = knob.settings[i + 1]
+        gains = [_change(n.force_err, s.force_err, "force error"),
+                 _change(n.terrain_err, s.terrain_err, "terrain error", " m")]
+        gained = " and ".join(g for g in gains if g) or "no error measured"
+        ratio = n.cost_ms / s.cost_ms
+        line += f"; the next finer setting, {n.label}, costs {ratio:.2f}x for {gained}"
+    else:
+        line += " (the finest measured, so the reference)"
+    if i > 0:
+        c = knob.settings[i - 1]
+        line += (f"; the next coarser, {c.label}, costs {c.cost_ms / s.cost_ms:.2f}x with "
+                 f"{_errors(c)}")
+    return line + "."
+
+
+def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
+    """Saves error against cost for every knob, the scene defaults ringed.
+
+    Two panels: the blade force's error (rig knobs) and the final terrain's (every knob).
+    Each knob's finest setting is its reference (error 0): drawn on the panel's floor.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    panels = (("force_err", "relative error of the mean blade force"),
+              ("terrain_err", "RMS error of the final terrain, m"))
+    for ax, (field, ylabel) in zip(axes, panels, strict=True):
+        values = [getattr(s, field) for k in knobs for s in k.settings]
+        positive = [v for v in values if v > 0 and math.isfinite(v)]
+        floor = min(positive) / 4 if positive else 1e-6
+        for n, knob in enumerate(knobs):
+            pts = [(s, e) for s in knob.settings if math.isfinite(e := getattr(s, field))]
+            if not pts:
+                continue
+            cost = [s.cost_ms for s, _ in pts]
+            err = [max(e, floor) for _, e in pts]
+            (line,) = ax.plot(cost, err, marker="osD^vP<>"[n % 8], color=f"C{n % 10}",
+                              label=f"{knob.name} ({knob.where})")
+            for (s, _), c, e in zip(pts, cost, err, strict=True):
+                ax.annotate(s.label, (c, e), textcoords="offset points", xytext=(4, 4), fontsize=7)
+            i = knob.default_index()
+            if i is not None and math.isfinite(getattr(knob.settings[i], field)):
+                d = knob.settings[i]
+                ax.plot(d.cost_ms, max(getattr(d, field), floor), marker="o", ms=14, mfc="none",
+                        mec=line.get_color(), mew=2)
+        ax.axhline(floor, color="grey", lw=0.6, ls=":")
+        ax.annotate("error 0: the knob's finest setting (its reference)", (0.01, 0.01),
+                    xycoords="axes fraction", fontsize=7, color="grey")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("cost, ms of wall time per simulated second")
+        ax.set_ylabel(ylabel + " (vs the knob's finest)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=7, loc="upper right")
+    fig.suptitle("SoilDoze: error against run time; ringed: the scene's default")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def subsystem_costs() -> list[tuple[str, float, float]]:
     """(subsystem, env steps/s off, on) under the scripted baseline."""
-    base = grade_run()[2]
+    base = grade_run().steps_per_s
     return [
-        (name, base, grade_run(**{name: True})[2])
+        (name, base, grade_run(**{name: True}).steps_per_s)
         for name in ("erosion", "compaction", "particles")
     ]
 
@@ -174,20 +341,45 @@ def main(argv: list[str] | None = None) -> None:
         "",
         fidelity.table(rows),
         "",
-        "![error against cost](fidelity.png)",
+        "![force error against cost](fidelity.png)",
         "",
     ]
-    skips = frame_skip_study(args.quick)
+    skip_knob, skips = frame_skip_study(args.quick)
     parts += [
         "## Error against run time: control frame skip (SoilDoze-v0, scripted baseline)",
         "",
-        "| frame skip | final RMS grade error vs frame skip 1 (m) | wall s per simulated s |",
-        "|---|---|---|",
+        "| frame skip | final RMS grade error vs frame skip 1 (m) | terrain_rms_m | "
+        "ledger | wall s per simulated s |",
+        "|---|---|---|---|---|",
     ]
-    parts += [f"| {k} | {err:.2e} | {cost:.4f} |" for k, err, cost in skips]
+    parts += [
+        f"| {k} | {err:.2e} | {terrain:.1e} | {s.ledger:.1e} | {cost:.4f} |"
+        for (k, err, terrain, cost), s in zip(skips, skip_knob.settings, strict=True)
+    ]
+    knobs = [*rig_knobs(rows), skip_knob]
+    pareto_plot(knobs, args.out / "pareto.png")
     parts += [
         "",
-        "The registered envs use 4 (15 Hz control).",
+        "## Pareto: error against cost, the defaults and why",
+        "",
+        "![error against cost, every knob, the defaults ringed](pareto.png)",
+        "",
+        "Each knob alone, the others at the scene's values; errors against the knob's finest "
+        "setting, cost in wall time per simulated second (the rig's or the env's).",
+        "",
+    ]
+    parts += [reason(k) for k in knobs]
+    parts.append("")
+
+    points = scaling.study(args.quick)
+    scaling.plot(points, args.out / "scaling.png")
+    parts += [
+        "## Cost scaling: what a step touches, not the map's size",
+        "",
+        scaling.table(points),
+        "",
+        "![step cost against what it touches](scaling.png)",
+        "",
     ]
 
     cases = extreme_cases(args.quick)
@@ -229,8 +421,10 @@ def main(argv: list[str] | None = None) -> None:
     bad = [
         c.name for c in cases if not c.finite or c.ledger_drift > 1e-9 or c.max_speed > 0.8 + 1e-9
     ]
-    if bad or max(r.ledger for r in rows) > 1e-9:
-        raise SystemExit(f"invariants broken in: {bad or 'the fidelity study ledger'}")
+    if max(s.ledger for k in knobs for s in k.settings) > 1e-9:
+        bad.append("the fidelity study's soil ledger")
+    if bad:
+        raise SystemExit(f"invariants broken in: {bad}")
     print(f"wrote {args.out / 'report.md'}")
 
 
