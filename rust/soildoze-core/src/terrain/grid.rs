@@ -91,6 +91,9 @@ pub struct Grid {
     columns: Vec<Vec<Layer>>,
     /// Surface height per cell, kept equal to bedrock + the column's thickness.
     surface: Vec<f64>,
+    /// Solid thickness per cell (the column's `thickness / (1 + e)` summed, bottom first),
+    /// kept with `surface`: the ledger then sums one contiguous array, not every layer.
+    solid: Vec<f64>,
 }
 
 impl Grid {
@@ -106,7 +109,15 @@ impl Grid {
             surface: bedrock.clone(),
             bedrock,
             columns: vec![Vec::new(); nx * ny],
+            solid: vec![0.0; nx * ny],
         }
+    }
+
+    /// Recomputes the surface and the solid thickness of column `i` after an edit.
+    fn refresh(&mut self, i: usize) {
+        let col = &self.columns[i];
+        self.surface[i] = self.bedrock[i] + col.iter().map(|l| l.thickness).sum::<f64>();
+        self.solid[i] = col.iter().map(Layer::solid_thickness).sum::<f64>();
     }
 
     /// Number of columns (x).
@@ -214,7 +225,7 @@ impl Grid {
             }
             _ => col.push(layer),
         }
-        self.surface[i] = self.bedrock[i] + col.iter().map(|l| l.thickness).sum::<f64>();
+        self.refresh(i);
     }
 
     /// Deposits `solid` m^3 of `material` on cell `i` as loose soil at void ratio
@@ -249,7 +260,7 @@ impl Grid {
                 top.thickness -= cut;
             }
         }
-        self.surface[i] = self.bedrock[i] + col.iter().map(|l| l.thickness).sum::<f64>();
+        self.refresh(i);
         removed
     }
 
@@ -266,16 +277,16 @@ impl Grid {
     pub fn edit_column<R>(&mut self, i: usize, f: impl FnOnce(&mut Vec<Layer>) -> R) -> R {
         let r = f(&mut self.columns[i]);
         self.columns[i].retain(|l| l.thickness > 0.0);
-        self.surface[i] = self.bedrock[i] + self.columns[i].iter().map(|l| l.thickness).sum::<f64>();
+        self.refresh(i);
         r
     }
 
     /// Total solid volume in the grid, m^3 (the grid's share of the soil ledger).
     pub fn solid_volume(&self) -> f64 {
         let area = self.cell_area();
-        // Sum per column first, then over columns: a fixed order, so the same state gives
-        // the same bits.
-        self.columns.iter().map(|c| c.iter().map(Layer::solid_thickness).sum::<f64>()).sum::<f64>() * area
+        // Sum per column first (kept in `solid`), then over columns: a fixed order, so the
+        // same state gives the same bits.
+        self.solid.iter().sum::<f64>() * area
     }
 
     /// The top layer of cell `i`, if the column is not empty.
@@ -348,6 +359,28 @@ mod tests {
         }
         assert!((g.solid_volume() - before).abs() < 1e-15 * before.max(1.0));
         assert!(g.height(5) > -0.3);
+    }
+
+    #[test]
+    fn kept_solid_volume_equals_the_layers_sum_bit_for_bit() {
+        let fresh = |g: &Grid| {
+            (0..g.nx() * g.ny())
+                .map(|i| g.column(i).iter().map(Layer::solid_thickness).sum::<f64>())
+                .sum::<f64>()
+                * g.cell_area()
+        };
+        let mut g = two_layer_grid();
+        assert_eq!(g.solid_volume(), fresh(&g));
+        g.cut_to(3, -0.45, |_, _, _| {});
+        g.take_top(7, 0.13, |_, _, _| {});
+        g.deposit(3, 1.7e-3, 1, 0.95);
+        g.edit_column(5, |col| {
+            col[0].thickness *= 0.9;
+            col[0].void_ratio = 0.44;
+            col[1].thickness = 0.0;
+        });
+        g.cut_to(0, -5.0, |_, _, _| {});
+        assert_eq!(g.solid_volume(), fresh(&g));
     }
 
     #[test]
