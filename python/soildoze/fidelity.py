@@ -120,8 +120,15 @@ def terrain_rms(heights: Any, finest: Any) -> float:
     return float(np.sqrt(np.mean((heights - finest) ** 2)))
 
 
-def measure(knob: str, value: Any, duration_s: float) -> Row:
-    """Runs the scenes with one knob set and returns its figures."""
+def measure(knob: str, value: Any, duration_s: float, repeats: int = 1) -> Row:
+    """Runs the scenes with one knob set and returns its figures.
+
+    Args:
+        knob: The knob, a scene override's key.
+        value: Its setting.
+        duration_s: Simulated time of the timed run, s.
+        repeats: Timed runs (each from a fresh terrain, so the same); the fastest counts.
+    """
     kwargs = {knob: value}
     fee_err, ledgers = float("nan"), []
     if not knob.startswith(NOT_IN_FEE_SCENE):
@@ -132,19 +139,21 @@ def measure(knob: str, value: Any, duration_s: float) -> Row:
         fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
         ledgers.append(_ledger_error(run))
     rig = soildoze.BladeRig(scene_of(knob), seed=0, **kwargs)
-    start = time.perf_counter()
-    full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
-    wall = time.perf_counter() - start
+    wall = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
+        wall = min(wall, time.perf_counter() - start)
     ledgers.append(_ledger_error(full))
     return Row(knob, value, fee_err, float(full["fx"].mean()), max(ledgers),
                wall / duration_s * 1e6, heights=rig.heights)
 
 
-def study(knobs: dict[str, list[Any]], duration_s: float) -> list[Row]:
+def study(knobs: dict[str, list[Any]], duration_s: float, repeats: int = 1) -> list[Row]:
     """Measures every setting of every knob; the finest setting is the reference."""
     rows: list[Row] = []
     for knob, values in knobs.items():
-        measured = [measure(knob, v, duration_s) for v in values]
+        measured = [measure(knob, v, duration_s, repeats) for v in values]
         finest = measured[-1]  # values are listed coarse to fine
         for r in measured:
             r.ref_err = abs(r.mean_fx / finest.mean_fx - 1.0)
@@ -208,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/fidelity"))
     args = parser.parse_args(argv)
     knobs = QUICK_KNOBS if args.quick else KNOBS
-    rows = study(knobs, duration_s=0.5 if args.quick else 4.0)
+    rows = study(knobs, duration_s=0.5 if args.quick else 4.0, repeats=1 if args.quick else 3)
     text = table(rows)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -135,19 +135,27 @@ class GradeRun(NamedTuple):
     ledger: float  # relative change of the soil ledger (domain + spilled) over the lane
 
 
-def grade_run(**make: object) -> GradeRun:
-    """Runs the scripted baseline over one lane of ``gym.make("SoilDoze-v0", **make)``."""
-    env = gym.make("SoilDoze-v0", **make)
-    obs, info = env.reset(seed=2)
-    total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+def grade_run(repeats: int = 1, **make: object) -> GradeRun:
+    """Runs the scripted baseline over one lane of ``gym.make("SoilDoze-v0", **make)``.
+
+    The time limit is twice the lane's steps at this setting (the registered 600 steps
+    would cut a lane short at frame skips below 2). The lane is run ``repeats`` times from
+    the same seed (the same episode); the fastest counts.
+    """
+    lane_steps = gym.make("SoilDoze-v0", **make).unwrapped.lane_steps
+    env = gym.make("SoilDoze-v0", max_episode_steps=2 * lane_steps, **make)
     sim = env.unwrapped.sim
-    start, n = time.perf_counter(), 0
-    while True:
-        obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
-        n += 1
-        if term or trunc:
-            break
-    wall = time.perf_counter() - start
+    wall = math.inf
+    for _ in range(repeats):
+        obs, info = env.reset(seed=2)
+        total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+        start, n = time.perf_counter(), 0
+        while True:
+            obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
+            n += 1
+            if term or trunc:
+                break
+        wall = min(wall, time.perf_counter() - start)
     total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     return GradeRun(
         info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall, sim.heights.copy(),
@@ -192,8 +200,8 @@ def frame_skip_study(quick: bool) -> tuple[Knob, list[tuple[int, float, float, f
         The knob (terrain error of the final grid over the whole map) and rows of
         (frame skip, |final RMS grade error - frame skip 1's|, terrain RMS m, wall per sim s).
     """
-    skips = [8, 4, 1] if quick else [16, 8, 4, 2, 1]
-    runs = [grade_run(**{"task.frame_skip": k}) for k in skips]
+    skips, repeats = ([8, 4, 1], 1) if quick else ([16, 8, 4, 2, 1], 3)
+    runs = [grade_run(repeats, **{"task.frame_skip": k}) for k in skips]
     finest = runs[-1]
     rows = [
         (k, abs(r.rms_error_m - finest.rms_error_m),
@@ -308,11 +316,11 @@ def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
     plt.close(fig)
 
 
-def subsystem_costs() -> list[tuple[str, float, float]]:
-    """(subsystem, env steps/s off, on) under the scripted baseline."""
-    base = grade_run().steps_per_s
+def subsystem_costs(repeats: int = 1) -> list[tuple[str, float, float]]:
+    """(subsystem, env steps/s off, on) under the scripted baseline, fastest of ``repeats``."""
+    base = grade_run(repeats).steps_per_s
     return [
-        (name, base, grade_run(**{name: True}).steps_per_s)
+        (name, base, grade_run(repeats, **{name: True}).steps_per_s)
         for name in ("erosion", "compaction", "particles")
     ]
 
@@ -333,7 +341,9 @@ def main(argv: list[str] | None = None) -> None:
     ]
 
     rows = fidelity.study(
-        fidelity.QUICK_KNOBS if args.quick else fidelity.KNOBS, 0.5 if args.quick else 4.0
+        fidelity.QUICK_KNOBS if args.quick else fidelity.KNOBS,
+        0.5 if args.quick else 4.0,
+        repeats=1 if args.quick else 3,
     )
     fidelity.plot(rows, args.out / "fidelity.png")
     parts += [
@@ -396,7 +406,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     parts.append("")
 
-    costs = subsystem_costs()
+    costs = subsystem_costs(1 if args.quick else 3)
     parts += [
         "## Subsystems on and off (env steps/s, scripted baseline)",
         "",

@@ -81,7 +81,10 @@ def env_step_us(steps: int, repeats: int, **make: Any) -> tuple[float, int]:
 
 def env_cases(quick: bool) -> list[Point]:
     """Blade width, lane length and grid extent of ``SoilDoze-v0``."""
-    steps, repeats = (40, 1) if quick else (120, 3)
+    # 150 steps: the shortest lane (8 m at 0.8 m/s, 15 steps/s), so every case covers the
+    # same ground.
+    steps, repeats = (40, 1) if quick else (150, 10)
+    env_step_us(steps, repeats)  # warm up (the first runs of a process are slower)
     width = float(fidelity.scene_default("blade.width_m", ENV_SCENE))
     start = float(fidelity.scene_default("task.lane_start_x_m", ENV_SCENE))
     end = float(fidelity.scene_default("task.lane_end_x_m", ENV_SCENE))
