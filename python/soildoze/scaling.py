@@ -49,83 +49,93 @@ class Point:
     particles: float = float("nan")  # mean particles alive (particle case only)
 
 
-def env_step_us(steps: int, repeats: int, **make: Any) -> tuple[float, int]:
-    """Mean wall time of one ``SoilDoze-v0`` env step under the scripted baseline.
+def time_env(env: gym.Env[Any, Any], steps: int) -> float:
+    """Mean wall time of one env step, s, over ``steps`` steps of the scripted baseline.
 
-    Args:
-        steps: Env steps timed per repeat (fewer if the episode ends first).
-        repeats: Repeats from the same seed; the fastest counts.
-        **make: Keyword arguments of ``gym.make`` (scene overrides).
-
-    Returns:
-        Microseconds per env step and the number of grid cells.
+    Only ``env.step`` is timed, not the baseline choosing the action; the episode starts
+    from seed 2 and may end early.
     """
-    env = gym.make("SoilDoze-v0", **make)
-    best = math.inf
-    for _ in range(repeats):
-        obs, _ = env.reset(seed=2)
-        spent, n = 0.0, 0
-        for _ in range(steps):
-            action = soildoze.grade_controller(obs)
-            start = time.perf_counter()
-            obs, _, term, trunc, _ = env.step(action)
-            spent += time.perf_counter() - start
-            n += 1
-            if term or trunc:
-                break
-        best = min(best, spent / n)
-    cells = int(env.unwrapped.sim.heights.size)
-    env.close()
-    return best * 1e6, cells
+    obs, _ = env.reset(seed=2)
+    spent, n = 0.0, 0
+    for _ in range(steps):
+        action = soildoze.grade_controller(obs)
+        start = time.perf_counter()
+        obs, _, term, trunc, _ = env.step(action)
+        spent += time.perf_counter() - start
+        n += 1
+        if term or trunc:
+            break
+    return spent / n
 
 
-def env_cases(quick: bool) -> list[Point]:
-    """Blade width, lane length and grid extent of ``SoilDoze-v0``."""
-    # 150 steps: the shortest lane (8 m at 0.8 m/s, 15 steps/s), so every case covers the
-    # same ground.
-    steps, repeats = (40, 1) if quick else (150, 10)
-    env_step_us(steps, repeats)  # warm up (the first runs of a process are slower)
+def env_settings(quick: bool) -> list[tuple[str, float, str, float, dict[str, Any]]]:
+    """(case, value, unit, size vs the scene's, gym.make overrides) of every env case."""
     width = float(fidelity.scene_default("blade.width_m", ENV_SCENE))
     start = float(fidelity.scene_default("task.lane_start_x_m", ENV_SCENE))
     end = float(fidelity.scene_default("task.lane_end_x_m", ENV_SCENE))
     length = float(fidelity.scene_default("grid.length_m", ENV_SCENE))
     grid_w = float(fidelity.scene_default("grid.width_m", ENV_SCENE))
     lane, margin = end - start, length - end
-    points = []
+    out: list[tuple[str, float, str, float, dict[str, Any]]] = []
     for w in (1.0, 2.0) if quick else (0.5, 1.0, 2.0, 3.5):
-        us, cells = env_step_us(steps, repeats, **{"blade.width_m": w})
-        points.append(Point("blade width", w, "m", w / width, cells, us))
+        out.append(("blade width", w, "m", w / width, {"blade.width_m": w}))
     for k in (1, 2) if quick else (0.5, 1, 2, 4):
         make = {"task.lane_end_x_m": start + k * lane, "grid.length_m": start + k * lane + margin}
-        us, cells = env_step_us(steps, repeats, **make)
-        points.append(Point("lane length", k * lane, "m", k, cells, us))
+        out.append(("lane length", k * lane, "m", k, make))
     flat = {"terrain.mounds.count": 0, "terrain.ruts.count": 0}
-    cells0 = None
     for k in (1, 2) if quick else (1, 2, 4):
         make = {**flat, "grid.length_m": k * length, "grid.width_m": k * grid_w}
-        us, cells = env_step_us(steps, repeats, **make)
-        cells0 = cells0 or cells
-        points.append(Point("grid extent", cells, "cells", cells / cells0, cells, us))
+        out.append(("grid extent", k * k, "x the scene's area", k * k, make))
+    return out
+
+
+def env_cases(quick: bool) -> list[Point]:
+    """Blade width, lane length and grid extent of ``SoilDoze-v0``.
+
+    Every case's env is built first, then the cases are timed in turn, ``repeats`` rounds
+    (the fastest round counts), so a spell of load on the shared machine falls on all of
+    them rather than on one.
+    """
+    # 150 steps: the shortest lane (8 m at 0.8 m/s, 15 steps/s), so every case covers the
+    # same ground.
+    steps, repeats = (40, 1) if quick else (150, 10)
+    settings = env_settings(quick)
+    envs = [gym.make("SoilDoze-v0", **make) for *_, make in settings]
+    time_env(envs[0], steps)  # warm up (the first steps of a process are slower)
+    best = [math.inf] * len(envs)
+    for _ in range(repeats):
+        for i, env in enumerate(envs):
+            best[i] = min(best[i], time_env(env, steps))
+    points = []
+    for (case, value, unit, size, _), env, t in zip(settings, envs, best, strict=True):
+        cells = int(env.unwrapped.sim.heights.size)
+        points.append(Point(case, value, unit, size, cells, t * 1e6))
+        env.close()
     return points
 
 
 def particle_cases(quick: bool) -> list[Point]:
-    """The ``blade_particles`` rig's 1/60 s step against the particles alive."""
+    """The ``blade_particles`` rig's 1/60 s step against the particles alive.
+
+    Timed in rounds as :func:`env_cases` does (each run regenerates the same terrain).
+    """
     radii = (0.07, 0.05) if quick else (0.07, 0.05, 0.035, 0.025)
-    duration = 0.5 if quick else 3.0
-    points, count0 = [], None
-    for r in radii:
-        rig = soildoze.BladeRig(fidelity.PARTICLE_SCENE, seed=0, **{"particles.radius_m": r})
-        start = time.perf_counter()
-        run = rig.run(depth=fidelity.DEPTH_M, speed=fidelity.SPEED_M_S, duration=duration)
-        wall = time.perf_counter() - start
-        alive = float(np.mean(run["particles"]))
-        count0 = count0 or max(alive, 1.0)
-        points.append(
-            Point("particles", r, "m radius", alive / count0, int(rig.heights.size),
-                  wall / len(run["t"]) * 1e6, alive)
-        )
-    return points
+    duration, repeats = (0.5, 1) if quick else (3.0, 2)
+    rigs = [soildoze.BladeRig(fidelity.PARTICLE_SCENE, seed=0, **{"particles.radius_m": r})
+            for r in radii]
+    best = [math.inf] * len(rigs)
+    runs: list[dict[str, Any]] = [{} for _ in rigs]
+    for _ in range(repeats):
+        for i, rig in enumerate(rigs):
+            start = time.perf_counter()
+            runs[i] = rig.run(depth=fidelity.DEPTH_M, speed=fidelity.SPEED_M_S, duration=duration)
+            best[i] = min(best[i], (time.perf_counter() - start) / len(runs[i]["t"]))
+    alive = [float(np.mean(run["particles"])) for run in runs]
+    count0 = max(alive[0], 1.0)
+    return [
+        Point("particles", r, "m radius", a / count0, int(rig.heights.size), t * 1e6, a)
+        for r, rig, t, a in zip(radii, rigs, best, alive, strict=True)
+    ]
 
 
 def study(quick: bool) -> list[Point]:
@@ -161,7 +171,7 @@ def table(points: list[Point]) -> str:
         first = group[0].us_per_step
         for p in group:
             alive = "-" if np.isnan(p.particles) else f"{p.particles:,.0f}"
-            value = f"{p.value:,.0f}" if p.unit == "cells" else f"{p.value:g} {p.unit}"
+            value = f"{p.value:g} {p.unit}"
             lines.append(
                 f"| {case} | {value} | {p.size:.2f}x | {p.grid_cells:,} | {alive} | "
                 f"{p.us_per_step:,.0f} | {p.us_per_step / first:.2f}x |"
