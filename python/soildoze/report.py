@@ -279,7 +279,7 @@ def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6))
     panels = (("force_err", "relative error of the mean blade force"),
               ("terrain_err", "RMS error of the final terrain, m"))
     for ax, (field, ylabel) in zip(axes, panels, strict=True):
@@ -309,9 +309,10 @@ def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
         ax.set_xlabel("cost, ms of wall time per simulated second")
         ax.set_ylabel(ylabel + " (vs the knob's finest)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=7, loc="upper right")
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
     fig.suptitle("SoilDoze: error against run time; ringed: the scene's default")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.1, 1.0, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
