@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import pathlib
+import platform
 import tempfile
 import time
 from dataclasses import dataclass
@@ -326,6 +328,17 @@ def subsystem_costs(repeats: int = 1) -> list[tuple[str, float, float]]:
     ]
 
 
+def machine() -> str:
+    """The CPU model and core count, as the report's header names them."""
+    model = platform.processor() or platform.machine()
+    cpuinfo = pathlib.Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines()
+                 if ln.startswith("model name")]
+        model = names[0] if names else model
+    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
 def main(argv: list[str] | None = None) -> None:
     """Runs the study and writes the report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -334,10 +347,12 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     seconds = 0.5 if args.quick else 3.0
+    started, load0 = time.perf_counter(), os.getloadavg()[0]
     parts = [
         "# SoilDoze report",
         "",
-        f"`python -m soildoze.report{' --quick' if args.quick else ''}`",
+        f"`python -m soildoze.report{' --quick' if args.quick else ''}` on {machine()}; "
+        f"1-minute load average {load0:.1f} at the start.",
         "",
     ]
 
@@ -426,6 +441,12 @@ def main(argv: list[str] | None = None) -> None:
     for env_id in soildoze.ENV_IDS:
         one, two = (bench.vector_rate(env_id, 8, t, seconds) for t in (1, 2))
         parts.append(f"| {env_id} | {one:,.0f} | {two:,.0f} ({two / one:.2f}x) |")
+    parts += [
+        "",
+        f"The study took {time.perf_counter() - started:.0f} s of wall time; 1-minute load "
+        f"average {os.getloadavg()[0]:.1f} at the end (timings on a loaded machine are slower "
+        "and noisier; the errors and invariants do not depend on it).",
+    ]
     text = "\n".join(parts) + "\n"
     (args.out / "report.md").write_text(text)
     print(text)
