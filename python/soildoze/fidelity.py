@@ -120,40 +120,44 @@ def terrain_rms(heights: Any, finest: Any) -> float:
     return float(np.sqrt(np.mean((heights - finest) ** 2)))
 
 
-def measure(knob: str, value: Any, duration_s: float, repeats: int = 1) -> Row:
-    """Runs the scenes with one knob set and returns its figures.
+def timed_run(knob: str, value: Any, duration_s: float) -> tuple[Any, dict[str, Any], float]:
+    """One run of the knob's scene with the knob set: (the rig, its run, wall time s)."""
+    rig = soildoze.BladeRig(scene_of(knob), seed=0, **{knob: value})
+    start = time.perf_counter()
+    run = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
+    return rig, run, time.perf_counter() - start
 
-    Args:
-        knob: The knob, a scene override's key.
-        value: Its setting.
-        duration_s: Simulated time of the timed run, s.
-        repeats: Timed runs (each from a fresh terrain, so the same); the fastest counts.
-    """
-    kwargs = {knob: value}
+
+def measure(knob: str, value: Any, duration_s: float) -> Row:
+    """Runs the scenes with one knob set and returns its figures (one timed run)."""
     fee_err, ledgers = float("nan"), []
     if not knob.startswith(NOT_IN_FEE_SCENE):
-        fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **kwargs)
+        fee_rig = soildoze.BladeRig("blade_fee", seed=0, surcharge_factor=0.0, **{knob: value})
         run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
         first = (run["x"] - run["x"][0]) <= 0.5
         analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
         fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
         ledgers.append(_ledger_error(run))
-    rig = soildoze.BladeRig(scene_of(knob), seed=0, **kwargs)
-    wall = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        full = rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=duration_s)
-        wall = min(wall, time.perf_counter() - start)
+    rig, full, wall = timed_run(knob, value, duration_s)
     ledgers.append(_ledger_error(full))
     return Row(knob, value, fee_err, float(full["fx"].mean()), max(ledgers),
                wall / duration_s * 1e6, heights=rig.heights)
 
 
 def study(knobs: dict[str, list[Any]], duration_s: float, repeats: int = 1) -> list[Row]:
-    """Measures every setting of every knob; the finest setting is the reference."""
+    """Measures every setting of every knob; the finest setting is the reference.
+
+    With ``repeats`` > 1 each knob's settings are timed again in turn, ``repeats`` rounds
+    in all (each run regenerates the same terrain), and the fastest run counts: a spell of
+    load on a shared machine then falls on all of a knob's settings, not on one.
+    """
     rows: list[Row] = []
     for knob, values in knobs.items():
-        measured = [measure(knob, v, duration_s, repeats) for v in values]
+        measured = [measure(knob, v, duration_s) for v in values]
+        for _ in range(repeats - 1):
+            for r in measured:
+                wall = timed_run(knob, r.value, duration_s)[2]
+                r.cost_us = min(r.cost_us, wall / duration_s * 1e6)
         finest = measured[-1]  # values are listed coarse to fine
         for r in measured:
             r.ref_err = abs(r.mean_fx / finest.mean_fx - 1.0)
@@ -217,7 +221,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/fidelity"))
     args = parser.parse_args(argv)
     knobs = QUICK_KNOBS if args.quick else KNOBS
-    rows = study(knobs, duration_s=0.5 if args.quick else 4.0, repeats=1 if args.quick else 3)
+    rows = study(knobs, duration_s=0.5 if args.quick else 4.0, repeats=1 if args.quick else 5)
     text = table(rows)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

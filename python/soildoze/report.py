@@ -137,32 +137,46 @@ class GradeRun(NamedTuple):
     ledger: float  # relative change of the soil ledger (domain + spilled) over the lane
 
 
-def grade_run(repeats: int = 1, **make: object) -> GradeRun:
+def grade_run(**make: object) -> GradeRun:
     """Runs the scripted baseline over one lane of ``gym.make("SoilDoze-v0", **make)``.
 
     The time limit is twice the lane's steps at this setting (the registered 600 steps
-    would cut a lane short at frame skips below 2). The lane is run ``repeats`` times from
-    the same seed (the same episode); the fastest counts.
+    would cut a lane short at frame skips below 2).
     """
     lane_steps = gym.make("SoilDoze-v0", **make).unwrapped.lane_steps
     env = gym.make("SoilDoze-v0", max_episode_steps=2 * lane_steps, **make)
     sim = env.unwrapped.sim
-    wall = math.inf
-    for _ in range(repeats):
-        obs, info = env.reset(seed=2)
-        total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
-        start, n = time.perf_counter(), 0
-        while True:
-            obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
-            n += 1
-            if term or trunc:
-                break
-        wall = min(wall, time.perf_counter() - start)
+    obs, info = env.reset(seed=2)
+    total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    start, n = time.perf_counter(), 0
+    while True:
+        obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
+        n += 1
+        if term or trunc:
+            break
+    wall = time.perf_counter() - start
     total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     return GradeRun(
         info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall, sim.heights.copy(),
         abs(total - total0) / total0,
     )
+
+
+def grade_runs(settings: list[dict[str, object]], repeats: int) -> list[GradeRun]:
+    """:func:`grade_run` of every setting, timed in ``repeats`` interleaved rounds.
+
+    Each round runs every setting once (the same episode each time); the fastest round
+    counts, so a spell of load on a shared machine falls on all the settings.
+    """
+    runs = [grade_run(**make) for make in settings]
+    for _ in range(repeats - 1):
+        for i, make in enumerate(settings):
+            again = grade_run(**make)
+            if again.wall_per_sim_s < runs[i].wall_per_sim_s:
+                runs[i] = runs[i]._replace(
+                    wall_per_sim_s=again.wall_per_sim_s, steps_per_s=again.steps_per_s
+                )
+    return runs
 
 
 @dataclass
@@ -203,7 +217,7 @@ def frame_skip_study(quick: bool) -> tuple[Knob, list[tuple[int, float, float, f
         (frame skip, |final RMS grade error - frame skip 1's|, terrain RMS m, wall per sim s).
     """
     skips, repeats = ([8, 4, 1], 1) if quick else ([16, 8, 4, 2, 1], 3)
-    runs = [grade_run(repeats, **{"task.frame_skip": k}) for k in skips]
+    runs = grade_runs([{"task.frame_skip": k} for k in skips], repeats)
     finest = runs[-1]
     rows = [
         (k, abs(r.rms_error_m - finest.rms_error_m),
@@ -321,11 +335,9 @@ def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
 
 def subsystem_costs(repeats: int = 1) -> list[tuple[str, float, float]]:
     """(subsystem, env steps/s off, on) under the scripted baseline, fastest of ``repeats``."""
-    base = grade_run(repeats).steps_per_s
-    return [
-        (name, base, grade_run(repeats, **{name: True}).steps_per_s)
-        for name in ("erosion", "compaction", "particles")
-    ]
+    names = ("erosion", "compaction", "particles")
+    base, *on = grade_runs([{}, *({name: True} for name in names)], repeats)
+    return [(name, base.steps_per_s, r.steps_per_s) for name, r in zip(names, on, strict=True)]
 
 
 def machine() -> str:
@@ -359,7 +371,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = fidelity.study(
         fidelity.QUICK_KNOBS if args.quick else fidelity.KNOBS,
         0.5 if args.quick else 4.0,
-        repeats=1 if args.quick else 3,
+        repeats=1 if args.quick else 5,
     )
     fidelity.plot(rows, args.out / "fidelity.png")
     parts += [
