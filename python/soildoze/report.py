@@ -199,7 +199,6 @@ class Knob:
     where: str
     default: Any
     settings: list[Setting]
-    extra: str = ""  # a further error the knob reports, named in ``reason``
 
     def default_index(self) -> int | None:
         """Index of the scene's default among the settings (None: not measured)."""
@@ -248,12 +247,14 @@ def rig_knobs(rows: list[fidelity.Row]) -> list[Knob]:
 
 
 def _errors(s: Setting) -> str:
+    """A setting's errors in words: the force's (when measured) and the terrain's."""
     force = "" if math.isnan(s.force_err) else f"force error {s.force_err:.1e}, "
     terrain = "terrain n/a" if math.isnan(s.terrain_err) else f"terrain error {s.terrain_err:.1e} m"
     return force + terrain
 
 
 def _change(new: float, old: float, what: str, unit: str = "") -> str:
+    """How much less (or more) error ``new`` has than ``old``; empty when either is NaN."""
     if math.isnan(new) or math.isnan(old):
         return ""
     return f"{abs(old - new):.1e}{unit} {'less' if new <= old else 'more'} {what}"
