@@ -2,13 +2,18 @@
 
 Writes ``report.md`` and PNG plots into ``--out`` (default ``out/report``):
 
-1. error against run time of the soil model's fidelity knobs (``soildoze.fidelity``) and
-   of the env's control frame skip (final grade error of the scripted baseline against
-   the finest setting, wall time per simulated second);
-2. stiff and extreme cases of ``SoilDoze-v0`` (soils, time steps, blade faces through the
+1. error against run time of the soil model's fidelity knobs (``soildoze.fidelity``: cell
+   size, dt, blade slices, erosion iterations, particle radius and substeps) and of the
+   env's control frame skip (final grade and terrain error of the scripted baseline
+   against the finest setting, wall time per simulated second);
+2. a Pareto plot of every knob's error against its cost, the scene defaults marked, and
+   one line per knob on why its default was chosen, from the numbers just measured;
+3. how the cost of a step grows with blade width, lane length, grid extent and particle
+   count (``soildoze.scaling``);
+4. stiff and extreme cases of ``SoilDoze-v0`` (soils, time steps, blade faces through the
    FEE singularity, slammed blades): finite, no soil lost, no speed gained;
-3. the cost of each subsystem (erosion, compaction, particles) on and off;
-4. throughput of every registered id, one env and the native vector env at 1 and 2
+5. the cost of each subsystem (erosion, compaction, particles) on and off;
+6. throughput of every registered id, one env and the native vector env at 1 and 2
    threads, beside Gymnasium's MuJoCo ``Ant-v5`` and ``HalfCheetah-v5`` when installed.
 
 ``--quick`` runs a reduced study in well under two minutes (the test suite runs it and
@@ -19,16 +24,20 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import pathlib
+import platform
 import tempfile
 import time
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 
 import soildoze
-from soildoze import bench, fidelity
+from soildoze import bench, fidelity, scaling
 
 
 @dataclass
@@ -131,11 +140,27 @@ def extreme_cases(quick: bool) -> list[Case]:
     return cases
 
 
-def grade_run(steps_per_s: float | None = None, **make: object) -> tuple[float, float, float]:
-    """Scripted baseline over one lane: (final RMS grade error, wall s per sim s, steps/s)."""
-    env = gym.make("SoilDoze-v0", **make)
-    obs, _ = env.reset(seed=2)
+class GradeRun(NamedTuple):
+    """One lane of the scripted baseline in ``SoilDoze-v0``."""
+
+    rms_error_m: float  # final RMS grade error
+    wall_per_sim_s: float  # wall s per simulated s
+    steps_per_s: float  # env steps per wall s
+    heights: NDArray[np.float64]  # the final height grid
+    ledger: float  # relative change of the soil ledger (domain + spilled) over the lane
+
+
+def grade_run(**make: object) -> GradeRun:
+    """Runs the scripted baseline over one lane of ``gym.make("SoilDoze-v0", **make)``.
+
+    The time limit is twice the lane's steps at this setting (the registered 600 steps
+    would cut a lane short at frame skips below 2).
+    """
+    lane_steps = gym.make("SoilDoze-v0", **make).unwrapped.lane_steps
+    env = gym.make("SoilDoze-v0", max_episode_steps=2 * lane_steps, **make)
     sim = env.unwrapped.sim
+    obs, info = env.reset(seed=2)
+    total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     start, n = time.perf_counter(), 0
     while True:
         obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
@@ -143,24 +168,201 @@ def grade_run(steps_per_s: float | None = None, **make: object) -> tuple[float, 
         if term or trunc:
             break
     wall = time.perf_counter() - start
-    return info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall
+    total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    return GradeRun(
+        info["rms_error_m"], wall / (n * sim.dt * sim.frame_skip), n / wall, sim.heights.copy(),
+        abs(total - total0) / total0,
+    )
 
 
-def frame_skip_study(quick: bool) -> list[tuple[int, float, float]]:
-    """(frame skip, |RMS error - finest's|, wall per sim s) under the scripted baseline."""
-    skips = [8, 4, 1] if quick else [16, 8, 4, 2, 1]
-    runs = [(k, *grade_run(**{"task.frame_skip": k})[:2]) for k in skips]
-    finest = runs[-1][1]
-    return [(k, abs(rms - finest), cost) for k, rms, cost in runs]
+def grade_runs(settings: list[dict[str, object]], repeats: int) -> list[GradeRun]:
+    """:func:`grade_run` of every setting, timed in ``repeats`` interleaved rounds.
+
+    Each round runs every setting once (the same episode each time); the fastest round
+    counts, so a spell of load on a shared machine falls on all the settings.
+    """
+    runs = [grade_run(**make) for make in settings]
+    for _ in range(repeats - 1):
+        for i, make in enumerate(settings):
+            again = grade_run(**make)
+            if again.wall_per_sim_s < runs[i].wall_per_sim_s:
+                runs[i] = runs[i]._replace(
+                    wall_per_sim_s=again.wall_per_sim_s, steps_per_s=again.steps_per_s
+                )
+    return runs
 
 
-def subsystem_costs() -> list[tuple[str, float, float]]:
-    """(subsystem, env steps/s off, on) under the scripted baseline."""
-    base = grade_run()[2]
-    return [
-        (name, base, grade_run(**{name: True})[2])
-        for name in ("erosion", "compaction", "particles")
+@dataclass
+class Setting:
+    """One setting of a fidelity knob: its errors against the knob's finest and its cost."""
+
+    value: Any
+    label: str
+    force_err: float  # relative error of the mean blade force (NaN: not measured)
+    terrain_err: float  # RMS error of the final height grid, m
+    ledger: float  # largest relative change of the soil ledger
+    cost_ms: float  # wall ms per simulated s
+
+
+@dataclass
+class Knob:
+    """A fidelity knob's settings, coarse to fine (the last is the reference)."""
+
+    name: str
+    where: str
+    default: Any
+    settings: list[Setting]
+
+    def default_index(self) -> int | None:
+        """Index of the scene's default among the settings (None: not measured)."""
+        for i, s in enumerate(self.settings):
+            if math.isclose(float(s.value), float(self.default), rel_tol=1e-9):
+                return i
+        return None
+
+
+def frame_skip_study(quick: bool) -> tuple[Knob, list[tuple[int, float, float, float]]]:
+    """Control frame skip under the scripted baseline, against frame skip 1.
+
+    Returns:
+        The knob (terrain error of the final grid over the whole map) and rows of
+        (frame skip, |final RMS grade error - frame skip 1's|, terrain RMS m, wall per sim s).
+    """
+    skips, repeats = ([8, 4, 1], 1) if quick else ([16, 8, 4, 2, 1], 3)
+    runs = grade_runs([{"task.frame_skip": k} for k in skips], repeats)
+    finest = runs[-1]
+    rows = [
+        (k, abs(r.rms_error_m - finest.rms_error_m),
+         fidelity.terrain_rms(r.heights, finest.heights), r.wall_per_sim_s)
+        for k, r in zip(skips, runs, strict=True)
     ]
+    settings = [
+        Setting(k, str(k), float("nan"), terrain, r.ledger, cost * 1e3)
+        for (k, _, terrain, cost), r in zip(rows, runs, strict=True)
+    ]
+    default = fidelity.scene_default("task.frame_skip", "soildoze_v0")
+    return Knob("task.frame_skip", "SoilDoze-v0", default, settings), rows
+
+
+def rig_knobs(rows: list[fidelity.Row]) -> list[Knob]:
+    """The fidelity study's rows as knobs, each with its scene default."""
+    knobs = []
+    for name in dict.fromkeys(r.knob for r in rows):
+        sel = [r for r in rows if r.knob == name]
+        settings = [
+            Setting(r.value, fidelity.fmt_value(name, r.value), r.ref_err, r.terrain_err,
+                    r.ledger, r.cost_us / 1e3)
+            for r in sel
+        ]
+        scene = fidelity.scene_of(name)
+        knobs.append(Knob(name, scene, fidelity.scene_default(name), settings))
+    return knobs
+
+
+def _errors(s: Setting) -> str:
+    """A setting's errors in words: the force's (when measured) and the terrain's."""
+    force = "" if math.isnan(s.force_err) else f"force error {s.force_err:.1e}, "
+    terrain = "terrain n/a" if math.isnan(s.terrain_err) else f"terrain error {s.terrain_err:.1e} m"
+    return force + terrain
+
+
+def _change(new: float, old: float, what: str, unit: str = "") -> str:
+    """How much less (or more) error ``new`` has than ``old``; empty when either is NaN."""
+    if math.isnan(new) or math.isnan(old):
+        return ""
+    return f"{abs(old - new):.1e}{unit} {'less' if new <= old else 'more'} {what}"
+
+
+def reason(knob: Knob) -> str:
+    """Why the default was chosen, in the measured numbers (one Markdown line)."""
+    i = knob.default_index()
+    shown = fidelity.fmt_value(knob.name, knob.default)
+    head = f"- `{knob.name}` ({knob.where}), default {shown}"
+    if i is None:
+        return f"{head}: not among the settings measured."
+    s = knob.settings[i]
+    line = f"{head}: {_errors(s)} at {s.cost_ms:,.1f} ms per simulated s"
+    if i + 1 < len(knob.settings):
+        n = knob.settings[i + 1]
+        gains = [_change(n.force_err, s.force_err, "force error"),
+                 _change(n.terrain_err, s.terrain_err, "terrain error", " m")]
+        gained = " and ".join(g for g in gains if g) or "no error measured"
+        ratio = n.cost_ms / s.cost_ms
+        line += f"; the next finer setting, {n.label}, costs {ratio:.2f}x for {gained}"
+    else:
+        line += " (the finest measured, so the reference)"
+    if i > 0:
+        c = knob.settings[i - 1]
+        line += (f"; the next coarser, {c.label}, costs {c.cost_ms / s.cost_ms:.2f}x with "
+                 f"{_errors(c)}")
+    return line + "."
+
+
+def pareto_plot(knobs: list[Knob], path: pathlib.Path) -> None:
+    """Saves error against cost for every knob, the scene defaults ringed.
+
+    Two panels: the blade force's error (rig knobs) and the final terrain's (every knob).
+    Each knob's finest setting is its reference (error 0): drawn on the panel's floor.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6))
+    panels = (("force_err", "relative error of the mean blade force"),
+              ("terrain_err", "RMS error of the final terrain, m"))
+    for ax, (field, ylabel) in zip(axes, panels, strict=True):
+        values = [getattr(s, field) for k in knobs for s in k.settings]
+        positive = [v for v in values if v > 0 and math.isfinite(v)]
+        floor = min(positive) / 4 if positive else 1e-6
+        for n, knob in enumerate(knobs):
+            pts = [(s, e) for s in knob.settings if math.isfinite(e := getattr(s, field))]
+            if not pts:
+                continue
+            cost = [s.cost_ms for s, _ in pts]
+            err = [max(e, floor) for _, e in pts]
+            (line,) = ax.plot(cost, err, marker="osD^vP<>"[n % 8], color=f"C{n % 10}",
+                              label=f"{knob.name} ({knob.where})")
+            for (s, _), c, e in zip(pts, cost, err, strict=True):
+                ax.annotate(s.label, (c, e), textcoords="offset points", xytext=(4, 4), fontsize=7)
+            i = knob.default_index()
+            if i is not None and math.isfinite(getattr(knob.settings[i], field)):
+                d = knob.settings[i]
+                ax.plot(d.cost_ms, max(getattr(d, field), floor), marker="o", ms=14, mfc="none",
+                        mec=line.get_color(), mew=2)
+        ax.axhline(floor, color="grey", lw=0.6, ls=":")
+        ax.annotate("error 0: the knob's finest setting (its reference)", (0.01, 0.01),
+                    xycoords="axes fraction", fontsize=7, color="grey")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("cost, ms of wall time per simulated second")
+        ax.set_ylabel(ylabel + " (vs the knob's finest)")
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle("SoilDoze: error against run time; ringed: the scene's default")
+    fig.tight_layout(rect=(0.0, 0.1, 1.0, 1.0))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def subsystem_costs(repeats: int = 1) -> list[tuple[str, float, float]]:
+    """(subsystem, env steps/s off, on) under the scripted baseline, fastest of ``repeats``."""
+    names = ("erosion", "compaction", "particles")
+    base, *on = grade_runs([{}, *({name: True} for name in names)], repeats)
+    return [(name, base.steps_per_s, r.steps_per_s) for name, r in zip(names, on, strict=True)]
+
+
+def machine() -> str:
+    """The CPU model and core count, as the report's header names them."""
+    model = platform.processor() or platform.machine()
+    cpuinfo = pathlib.Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines()
+                 if ln.startswith("model name")]
+        model = names[0] if names else model
+    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -171,15 +373,19 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     seconds = 0.5 if args.quick else 3.0
+    started, load0 = time.perf_counter(), os.getloadavg()[0]
     parts = [
         "# SoilDoze report",
         "",
-        f"`python -m soildoze.report{' --quick' if args.quick else ''}`",
+        f"`python -m soildoze.report{' --quick' if args.quick else ''}` on {machine()}; "
+        f"1-minute load average {load0:.1f} at the start.",
         "",
     ]
 
     rows = fidelity.study(
-        fidelity.QUICK_KNOBS if args.quick else fidelity.KNOBS, 0.5 if args.quick else 4.0
+        fidelity.QUICK_KNOBS if args.quick else fidelity.KNOBS,
+        0.5 if args.quick else 4.0,
+        repeats=1 if args.quick else 5,
     )
     fidelity.plot(rows, args.out / "fidelity.png")
     parts += [
@@ -187,20 +393,45 @@ def main(argv: list[str] | None = None) -> None:
         "",
         fidelity.table(rows),
         "",
-        "![error against cost](fidelity.png)",
+        "![force error against cost](fidelity.png)",
         "",
     ]
-    skips = frame_skip_study(args.quick)
+    skip_knob, skips = frame_skip_study(args.quick)
     parts += [
         "## Error against run time: control frame skip (SoilDoze-v0, scripted baseline)",
         "",
-        "| frame skip | final RMS grade error vs frame skip 1 (m) | wall s per simulated s |",
-        "|---|---|---|",
+        "| frame skip | final RMS grade error vs frame skip 1 (m) | terrain_rms_m | "
+        "ledger | wall s per simulated s |",
+        "|---|---|---|---|---|",
     ]
-    parts += [f"| {k} | {err:.2e} | {cost:.4f} |" for k, err, cost in skips]
+    parts += [
+        f"| {k} | {err:.2e} | {terrain:.1e} | {s.ledger:.1e} | {cost:.4f} |"
+        for (k, err, terrain, cost), s in zip(skips, skip_knob.settings, strict=True)
+    ]
+    knobs = [*rig_knobs(rows), skip_knob]
+    pareto_plot(knobs, args.out / "pareto.png")
     parts += [
         "",
-        "The registered envs use 4 (15 Hz control).",
+        "## Pareto: error against cost, the defaults and why",
+        "",
+        "![error against cost, every knob, the defaults ringed](pareto.png)",
+        "",
+        "Each knob alone, the others at the scene's values; errors against the knob's finest "
+        "setting, cost in wall time per simulated second (the rig's or the env's).",
+        "",
+    ]
+    parts += [reason(k) for k in knobs]
+    parts.append("")
+
+    points = scaling.study(args.quick)
+    scaling.plot(points, args.out / "scaling.png")
+    parts += [
+        "## Cost scaling: what a step touches, not the map's size",
+        "",
+        scaling.table(points),
+        "",
+        "![step cost against what it touches](scaling.png)",
+        "",
     ]
 
     cases = extreme_cases(args.quick)
@@ -217,7 +448,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     parts.append("")
 
-    costs = subsystem_costs()
+    costs = subsystem_costs(1 if args.quick else 3)
     parts += [
         "## Subsystems on and off (env steps/s, scripted baseline)",
         "",
@@ -236,6 +467,12 @@ def main(argv: list[str] | None = None) -> None:
     for env_id in soildoze.ENV_IDS:
         one, two = (bench.vector_rate(env_id, 8, t, seconds) for t in (1, 2))
         parts.append(f"| {env_id} | {one:,.0f} | {two:,.0f} ({two / one:.2f}x) |")
+    parts += [
+        "",
+        f"The study took {time.perf_counter() - started:.0f} s of wall time; 1-minute load "
+        f"average {os.getloadavg()[0]:.1f} at the end (timings on a loaded machine are slower "
+        "and noisier; the errors and invariants do not depend on it).",
+    ]
     text = "\n".join(parts) + "\n"
     (args.out / "report.md").write_text(text)
     print(text)
@@ -244,8 +481,10 @@ def main(argv: list[str] | None = None) -> None:
         for c in cases
         if not c.finite or c.ledger_drift > 1e-9 or c.max_speed > c.speed_bound
     ]
-    if bad or max(r.ledger for r in rows) > 1e-9:
-        raise SystemExit(f"invariants broken in: {bad or 'the fidelity study ledger'}")
+    if max(s.ledger for k in knobs for s in k.settings) > 1e-9:
+        bad.append("the fidelity study's soil ledger")
+    if bad:
+        raise SystemExit(f"invariants broken in: {bad}")
     print(f"wrote {args.out / 'report.md'}")
 
 
