@@ -82,6 +82,12 @@ class Window:
     sensed: dict[str, NDArray[np.float64]]  # depth, alpha, rho, pile_x, pile_h (2-D)
     true: dict[str, NDArray[np.float64]]  # depth, alpha, rho, surcharge (per m), params
     truth: dict[str, float]  # the soil parameters the window's force came from
+    #: The force filter between two rows (``a^k`` for rows ``k`` physics steps apart).
+    force_filter: float = FORCE_FILTER
+    #: Blade width in contact per row, m (None: the whole blade).
+    width: NDArray[np.float64] | None = None
+    #: The episode's rows the window holds (machine windows).
+    rows: NDArray[np.int64] | None = None
 
 
 def sensed_geometry(
@@ -166,14 +172,14 @@ def predict(
     reaction = np.where(t < 0.0, down, up) * area * t
     fx = np.where(g["depth"] > 0, out["fx"], 0.0)
     fz = np.where(g["depth"] > 0, out["fz"] + reaction, 0.0)
-    return _filtered(fx) * width, _filtered(fz) * width
+    wid = width if w.width is None else w.width
+    return _filtered(fx, w.force_filter) * wid, _filtered(fz, w.force_filter) * wid
 
 
-def _filtered(x: NDArray[np.float64]) -> NDArray[np.float64]:
+def _filtered(x: NDArray[np.float64], a: float = FORCE_FILTER) -> NDArray[np.float64]:
     """The force filter ``y_i = a y_(i-1) + (1 - a) x_i``, ``y_0 = x_0``."""
     from scipy.signal import lfilter
 
-    a = FORCE_FILTER
     y, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
     return np.asarray(y)
 
@@ -187,7 +193,8 @@ class Fit:
     cost: float
 
 
-def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fit:
+def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0,
+               fixed: dict[str, float] | None = None) -> Fit:
     """Bounded least squares (scipy ``least_squares``, trf) of ``theta`` on one window.
 
     Three starts across the presets' range; the lowest cost wins.
@@ -197,6 +204,8 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fi
         geometry: ``"true"`` or ``"sensed"``.
         width: Blade width, m.
         kappa: See :func:`predict`.
+        fixed: Parameters (names of :data:`PARAMS`) held at these values (SI) instead of
+            fitted; their sigma is reported as 0.
 
     Returns:
         The estimate and its one-sigma uncertainties (SI).
@@ -204,14 +213,23 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fi
     from scipy.optimize import least_squares
 
     scale = max(float(np.sqrt(np.mean(w.fx**2 + w.fz**2))), 100.0)
+    full = np.zeros(len(_SCALE))
+    free = np.ones(len(_SCALE), bool)
+    for name, value in (fixed or {}).items():
+        j = PARAMS.index(name)
+        free[j] = False
+        full[j] = value / _SCALE[j]
 
     def residual(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        fx, fz = predict(u * _SCALE, w, geometry, width, kappa)
+        x = full.copy()
+        x[free] = u
+        fx, fz = predict(x * _SCALE, w, geometry, width, kappa)
         return np.concatenate([(fx - w.fx) / scale, (fz - w.fz) / scale])
 
     best = None
+    lo, hi = (_LOWER / _SCALE)[free], (_UPPER / _SCALE)[free]
     for x0 in _STARTS:
-        r = least_squares(residual, x0 / _SCALE, bounds=(_LOWER / _SCALE, _UPPER / _SCALE),
+        r = least_squares(residual, (x0 / _SCALE)[free], bounds=(lo, hi),
                           method="trf", x_scale="jac", max_nfev=200)
         if best is None or r.cost < best.cost:
             best = r
@@ -219,8 +237,10 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fi
     m, n = best.fun.size, best.x.size
     s2 = 2.0 * best.cost / max(m - n, 1)
     cov = np.linalg.pinv(best.jac.T @ best.jac) * s2
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * _SCALE
-    return Fit(best.x * _SCALE, sigma, float(best.cost))
+    theta, sigma = full.copy(), np.zeros(len(_SCALE))
+    theta[free] = best.x
+    sigma[free] = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return Fit(theta * _SCALE, sigma * _SCALE, float(best.cost))
 
 
 def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
@@ -294,6 +314,80 @@ def calibrate_kappa(train: list[Window], width: float) -> float:
         good = area > 1e-4
         ratios += list(w.true["surcharge"][good] / (theta[2] * area[good]))
     return float(np.median(ratios)) if ratios else 1.0
+
+
+def machine_windows(cols: dict[str, NDArray[Any]], frame_skip: int, length: int = 12,
+                    skip: int = 3, min_depth: float = 0.02) -> list[Window]:
+    """Windows of a grading episode's columns (``soildoze.dataset.MachineSource``).
+
+    Rows are env steps, ``frame_skip`` physics steps apart, so the force filter between
+    rows is ``a^frame_skip``. The geometry is the simulator's (``true`` only): the
+    machine's height map does not show the surcharge pile. Rows are kept where the edge
+    is at least ``min_depth`` below the ground ahead (sensed) and the FEE cut (truth);
+    a window is ``length`` consecutive kept rows.
+
+    Args:
+        cols: The episode's columns.
+        frame_skip: Physics steps per row.
+        length: Rows per window.
+        skip: Rows left out at the start.
+        min_depth: See above, m.
+
+    Returns:
+        The windows, in order; ``Window.truth`` holds the mean true parameters.
+    """
+    n = len(cols["t"])
+    ok = np.zeros(n, bool)
+    ok[skip:] = True
+    ok &= (cols["edge_above_ground"] < -min_depth) & (cols["true_depth"] > min_depth)
+    ok &= np.isfinite(cols["true_friction_angle"])
+    angle = cols["angle"]
+    v_face = -cols["vx"] * np.cos(angle) + cols["vz"] * np.sin(angle)
+    out: list[Window] = []
+    run: list[int] = []
+    for i in range(n + 1):
+        if i < n and ok[i]:
+            run.append(i)
+            if len(run) < length:
+                continue
+        if len(run) == length:
+            s = np.asarray(run)
+            width = cols["true_cut_width"][s]
+            truth = {"friction_angle": float(np.mean(cols["true_friction_angle"][s])),
+                     "cohesion": float(np.mean(cols["true_cohesion"][s])),
+                     "unit_weight": float(np.mean(cols["true_unit_weight"][s])),
+                     "tool_friction_angle": float(np.mean(cols["true_material_delta"][s])),
+                     "adhesion": float(np.mean(cols["true_material_adhesion"][s]))}
+            out.append(Window(
+                episode=int(cols["episode"][0]) if "episode" in cols else 0,
+                fx=cols["fx"][s], fz=cols["fz"][s], angle=angle[s], v_face=v_face[s],
+                vz=cols["vz"][s], sensed={},
+                true={"depth": cols["true_depth"][s], "alpha": cols["true_alpha"][s],
+                      "rho": cols["true_rho"][s],
+                      "surcharge": cols["true_surcharge"][s] / np.maximum(width, 1e-9)},
+                truth=truth, force_filter=FORCE_FILTER**frame_skip, width=width, rows=s,
+            ))
+        run = []
+    return out
+
+
+def calibration(errors: NDArray[np.float64], sigmas: NDArray[np.float64]) -> dict[str, Any]:
+    """How honest one-sigma uncertainties are: coverage of +-1 and +-2 sigma, per column.
+
+    A calibrated Gaussian covers 68.3 % and 95.4 %. The inflation factor is the one that
+    makes +-1 sigma cover 68.3 % (the 68.3 % quantile of ``|error| / sigma``).
+
+    Args:
+        errors: Estimate minus truth, shape (n, params).
+        sigmas: Reported one-sigma, same shape.
+
+    Returns:
+        ``within_1_sigma``, ``within_2_sigma`` and ``inflation`` per column (lists).
+    """
+    z = np.abs(errors) / np.maximum(sigmas, 1e-300)
+    return {"within_1_sigma": list(np.mean(z <= 1.0, axis=0)),
+            "within_2_sigma": list(np.mean(z <= 2.0, axis=0)),
+            "inflation": list(np.quantile(z, 0.683, axis=0))}
 
 
 def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[str, Any]:

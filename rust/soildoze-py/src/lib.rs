@@ -10,6 +10,7 @@ use soildoze_core::SimError;
 mod errors;
 mod rig;
 mod sim;
+mod truth;
 
 /// The physical domain of each `fee` argument: (name, lower, upper, inclusive bounds, text).
 const FEE_DOMAIN: [(&str, f64, f64, bool, &str); 9] = [
@@ -373,6 +374,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PySim>()?;
     m.add_class::<sim::PySimBatch>()?;
     m.add_function(wrap_pyfunction!(rig::scenes, m)?)?;
+    m.add_function(wrap_pyfunction!(truth::sim_slice_soil, m)?)?;
+    m.add_function(wrap_pyfunction!(truth::sim_soil_at, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

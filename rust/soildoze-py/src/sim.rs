@@ -22,7 +22,7 @@ use crate::rig::{load_scene, overrides_from};
 pub struct PySim {
     scene: Scene,
     base_dir: Option<std::path::PathBuf>,
-    task: GradingTask,
+    pub(crate) task: GradingTask,
 }
 
 /// Runs `f`, turning a Rust panic into a `SoilDozeError` (never a crash or a
