@@ -153,6 +153,12 @@ class Sim:
     @property
     def heights(self) -> NDArray[np.float64]: ...
 
+def sim_slice_soil(sim: Sim) -> dict[str, Any]:
+    """Per blade slice: the soil the FEE cut in the last physics step, its inputs and terms."""
+
+def sim_soil_at(sim: Sim, z: NDArray[np.float64]) -> dict[str, Any]:
+    """Per grid cell: the soil of the layer at elevation ``z[iy, ix]`` (grid-shaped arrays)."""
+
 class SimBatch:
     """N grading episodes stepped in parallel by Rust worker threads."""
 

@@ -65,6 +65,11 @@ DISPLAY = {
 }
 TANGENT_FADE_S_PER_M = 100.0
 FORCE_FILTER = 0.5
+#: A fit of the ground line local to the edge: 0.1-0.6 m ahead, weights exp(-3 x / m).
+#: A choice of the sensing algorithm (it is the default FEE heuristics' own fit).
+LOCAL_FIT = {"start": 0.1, "cutoff": 0.6, "weight_lambda": 3.0}
+#: Geometry sources of :func:`predict`.
+GEOMETRIES = ("true", "sensed", "sensed_local")
 #: The seed's Vortex figure for its learned estimator (thesis, D_FEE): force error.
 SEED_FORCE_ERROR = "< 2 kN (13 % of the measured force), learned estimator on Vortex data"
 
@@ -88,13 +93,19 @@ class Window:
     width: NDArray[np.float64] | None = None
     #: The episode's rows the window holds (machine windows).
     rows: NDArray[np.int64] | None = None
+    #: ``depth, alpha, rho`` sensed by the local fit (:data:`LOCAL_FIT`).
+    sensed_local: dict[str, NDArray[np.float64]] | None = None
 
 
 def sensed_geometry(
     ahead_height: NDArray[np.float64], offsets: NDArray[np.float64], z_edge: NDArray[np.float64],
     angle: NDArray[np.float64], start: float = 0.1, cutoff: float = 2.0,
+    weight_lambda: float = 0.0,
 ) -> dict[str, NDArray[np.float64]]:
-    """``d, alpha, rho`` from the height map ahead, fitted as the seed does (flat weights).
+    """``d, alpha, rho`` from the height map ahead, by a weighted least-squares line.
+
+    The defaults are the seed's D_FEE fit (flat weights to 2 m); ``weight_lambda > 0``
+    weights a sample ``x`` ahead by ``exp(-lambda x)``, a fit local to the edge.
 
     Args:
         ahead_height: Heights ahead of the edge, shape (steps, offsets), m.
@@ -103,6 +114,7 @@ def sensed_geometry(
         angle: Face angles from the horizontal, rad.
         start: First distance used (the cells at the edge are being carved), m.
         cutoff: Last distance used, the seed's ``d_cutoff``, m.
+        weight_lambda: Decay of the weights, 1/m (0: equal weights).
 
     Returns:
         ``depth`` (m, perpendicular to the surface), ``alpha`` and ``rho`` (rad).
@@ -110,9 +122,12 @@ def sensed_geometry(
     use = (offsets >= start - 1e-9) & (offsets <= cutoff + 1e-9)
     x = offsets[use]
     h = ahead_height[:, use]
-    xm = x.mean()
-    slope = ((h - h.mean(axis=1, keepdims=True)) * (x - xm)).sum(axis=1) / ((x - xm) ** 2).sum()
-    z0 = h.mean(axis=1) - slope * xm
+    wt = np.exp(-weight_lambda * x)
+    wt = wt / wt.sum()
+    xm = (wt * x).sum()
+    hm = (h * wt).sum(axis=1, keepdims=True)
+    slope = ((h - hm) * wt * (x - xm)).sum(axis=1) / (wt * (x - xm) ** 2).sum()
+    z0 = hm[:, 0] - slope * xm
     alpha = np.arctan(slope)
     return {"depth": (z0 - z_edge) * np.cos(alpha), "alpha": alpha, "rho": angle + alpha}
 
@@ -143,7 +158,9 @@ def predict(
         theta: ``phi, c, gamma, delta, c_a`` (rad, Pa, N/m^3, rad, Pa), optionally then the
             move-down and move-up reaction pressures (Pa).
         w: The window.
-        geometry: ``"true"`` (the simulator's d, alpha, rho, Q) or ``"sensed"``.
+        geometry: ``"true"`` (the simulator's d, alpha, rho, Q), ``"sensed"`` (the seed's
+            flat 2 m fit of the height map) or ``"sensed_local"`` (:data:`LOCAL_FIT`); both
+            sensed ones take Q from the pile seen ahead.
         width: Blade width, m.
         kappa: Pile to in-situ unit weight ratio for the sensed surcharge.
 
@@ -152,7 +169,8 @@ def predict(
     """
     phi, c, gamma, delta, ca = theta[:5]
     down, up = (theta[5], theta[6]) if len(theta) > 5 else (0.0, 0.0)
-    g = w.true if geometry == "true" else w.sensed
+    g = {"true": w.true, "sensed": w.sensed, "sensed_local": w.sensed_local}[geometry]
+    assert g is not None, f"window has no {geometry} geometry"
     k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
     args = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
                 surface_angle=g["alpha"], friction_angle=phi, cohesion=c, unit_weight=gamma,
@@ -201,7 +219,7 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0,
 
     Args:
         w: The window.
-        geometry: ``"true"`` or ``"sensed"``.
+        geometry: One of :data:`GEOMETRIES`.
         width: Blade width, m.
         kappa: See :func:`predict`.
         fixed: Parameters (names of :data:`PARAMS`) held at these values (SI) instead of
@@ -268,6 +286,7 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
         ahead = np.stack(table.column("ahead_height").to_numpy(zero_copy_only=False))
         pile = np.stack(table.column("ahead_pile").to_numpy(zero_copy_only=False))
         sensed = sensed_geometry(ahead, offsets, col["z"], col["angle"])
+        local = sensed_geometry(ahead, offsets, col["z"], col["angle"], **LOCAL_FIT)
         v_face = -col["vx"] * np.cos(col["angle"]) + col["vz"] * np.sin(col["angle"])
         ok = np.zeros(len(col["t"]), bool)
         ok[skip:] = True
@@ -290,6 +309,8 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
                 vz=col["vz"][s],
                 sensed={"depth": sensed["depth"][s], "alpha": sensed["alpha"][s],
                         "rho": sensed["rho"][s], "pile_x": offsets, "pile_h": pile[s]},
+                sensed_local={"depth": local["depth"][s], "alpha": local["alpha"][s],
+                              "rho": local["rho"][s]},
                 true={"depth": col["true_depth"][s], "alpha": col["true_alpha"][s],
                       "rho": col["true_rho"][s], "surcharge": col["true_surcharge"][s] / width},
                 truth=truth,
@@ -419,7 +440,7 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
                               "episodes": n, "test_episodes": len(test_ids),
                               "test_windows": len(test), "window_steps": length,
                               "kappa": kappa}
-    for geometry in ("true", "sensed"):
+    for geometry in GEOMETRIES:
         errs, sig, f_in, f_next, f_meas_in, f_meas_next = [], [], [], [], [], []
         fits = [fit_window(w, geometry, width, kappa) for w in test]
         for i, (w, f) in enumerate(zip(test, fits, strict=True)):
@@ -435,7 +456,16 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
                 f_next.append(np.sqrt(np.mean((px - nx.fx) ** 2 + (pz - nx.fz) ** 2)))
                 f_meas_next.append(np.mean(np.hypot(nx.fx, nx.fz)))
         e, s = np.array(errs), np.array(sig)
+        # Honest sigmas: coverage on the held-out windows; the inflation factor measured
+        # on the first half of the held-out episodes, its coverage on the second half.
+        eps = np.array([w.episode for w in test])
+        half = eps <= np.median(np.unique(eps)) if len(np.unique(eps)) > 1 else eps == eps
+        factor = np.array(calibration(e[half], s[half])["inflation"])
+        rest = ~half if (~half).any() else half
         report[geometry] = {
+            "calibration": calibration(e, s),
+            "inflation": {p: float(factor[j]) for j, p in enumerate(PARAMS)},
+            "calibration_inflated": calibration(e[rest], s[rest] * factor),
             "mae": {p: float(np.mean(np.abs(e[:, j]))) for j, p in enumerate(PARAMS)},
             "median_abs_error": {p: float(np.median(np.abs(e[:, j]))) for j, p in
                                  enumerate(PARAMS)},
@@ -460,20 +490,35 @@ def markdown(reports: list[dict[str, Any]]) -> str:
                   f"{r['window_steps']} steps in {r['test_episodes']} held-out episodes "
                   f"of {r['episodes']}, kappa = {r['kappa']:.3f}", "",
                   "| quantity | MAE, true geometry | MAE, sensed geometry | cost of sensing |"
-                  " median 1-sigma (true) | within 2 sigma (true) |",
-                  "|---|---|---|---|---|---|"]
+                  " MAE, sensed local fit | median 1-sigma (true) | within 2 sigma (true) |",
+                  "|---|---|---|---|---|---|---|"]
         for p in PARAMS:
             name, unit, f = DISPLAY[p]
             t, s = r["true"]["mae"][p] * f, r["sensed"]["mae"][p] * f
-            lines.append(f"| {name} ({unit}) | {t:.3g} | {s:.3g} | {s - t:+.3g} | "
+            loc = r["sensed_local"]["mae"][p] * f
+            lines.append(f"| {name} ({unit}) | {t:.3g} | {s:.3g} | {s - t:+.3g} | {loc:.3g} | "
                          f"{r['true']['median_sigma'][p] * f:.3g} | "
                          f"{r['true']['within_2_sigma'][p]:.0%} |")
         for key, label in (("in_window", "force, fitted window"),
                            ("next_window", "force, next window")):
             t, s = r["true"][f"force_rms_{key}_n"], r["sensed"][f"force_rms_{key}_n"]
             tr, sr = r["true"][f"force_rel_{key}"], r["sensed"][f"force_rel_{key}"]
+            lo, lr = (r["sensed_local"][f"force_rms_{key}_n"],
+                      r["sensed_local"][f"force_rel_{key}"])
             lines.append(f"| {label} (kN RMS) | {t / 1e3:.3g} ({tr:.1%}) | "
-                         f"{s / 1e3:.3g} ({sr:.1%}) | {(s - t) / 1e3:+.3g} | | |")
+                         f"{s / 1e3:.3g} ({sr:.1%}) | {(s - t) / 1e3:+.3g} | "
+                         f"{lo / 1e3:.3g} ({lr:.1%}) | | |")
+        lines += ["", "Calibration of the reported sigma (true geometry; share of held-out "
+                  "windows whose truth lies within +-1 / +-2 sigma; a calibrated Gaussian "
+                  "gives 68 % / 95 %), the inflation factor measured on the first half of "
+                  "the held-out episodes and the coverage it gives on the second half:", "",
+                  "| quantity | +-1 sigma | +-2 sigma | inflation | +-1 / +-2 sigma inflated |",
+                  "|---|---|---|---|---|"]
+        cal, inf = r["true"]["calibration"], r["true"]["calibration_inflated"]
+        for j, p in enumerate(PARAMS):
+            lines.append(f"| {DISPLAY[p][0]} | {cal['within_1_sigma'][j]:.0%} | "
+                         f"{cal['within_2_sigma'][j]:.0%} | x{r['true']['inflation'][p]:.2f} | "
+                         f"{inf['within_1_sigma'][j]:.0%} / {inf['within_2_sigma'][j]:.0%} |")
         lines += ["", f"Mean measured force {r['true']['mean_measured_force_n'] / 1e3:.3g} kN. "
                   f"Seed, for comparison: {SEED_FORCE_ERROR}.", ""]
     return "\n".join(lines)

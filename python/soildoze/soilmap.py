@@ -20,7 +20,7 @@ so a cell covered by several windows fuses them, and one never covered keeps the
 
 The estimate. The estimator's least squares on one window of ``window`` env steps (the
 geometry d, alpha, rho and Q from the simulator: the machine's height map does not show
-the pile) with ``gamma`` and ``c_a`` held at the prior's means (one window's force does
+the pile) with ``gamma`` held at the prior's mean and ``c_a`` at 0 (one window's force does
 not separate them from ``c``: see README); phi, c, delta and the two face reactions are
 fitted. Its one-sigma (the Jacobian's covariance) is multiplied by an inflation factor
 measured on calibration sites (other terrain seeds) so that +-1 sigma covers 68 % of the
@@ -37,6 +37,7 @@ import argparse
 import json
 import math
 import sys
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,7 +52,9 @@ from soildoze.estimate import DISPLAY, PARAMS, calibration, fit_window, machine_
 
 #: The parameters the map holds (names of :data:`soildoze.estimate.PARAMS`).
 MAP_PARAMS = ("friction_angle", "cohesion")
-#: Parameters held at the prior's mean in each fit (see the module docstring).
+#: Parameters held in each fit (see the module docstring): gamma at the prior's mean,
+#: c_a at 0 (held at the prior's 7.5 kPa, it biased phi by -4.9 deg; at 0, -2.4 deg, on
+#: 24 windows of seeds 1-2).
 HELD = ("unit_weight", "adhesion")
 SCENE = "soildoze_map"
 
@@ -78,8 +81,13 @@ def preset_prior(presets: list[str] | None = None) -> dict[str, tuple[float, flo
         m = _core.SoilMaterial.preset(name)
         for r in rd:
             props = m.properties(float(r))
-            for p in PARAMS:
+            for p in ("friction_angle", "cohesion", "unit_weight", "adhesion"):
                 vals[p].append(props[p])
+        # The material's own soil-tool friction (``properties`` gives it after the
+        # velocity smoothing, at rest).
+        doc = tomllib.loads(soildoze.asset(f"soils/{name}.toml"))
+        vals["tool_friction_angle"].append(
+            math.radians(doc["strength"]["tool_friction_angle_deg"]))
     shift = [math.radians(v) for v in SOIL_RANGES["friction_shift_deg"]]
     bounds = {
         "friction_angle": (min(vals["friction_angle"]) + shift[0],
@@ -225,7 +233,7 @@ def site_interactions(scene: str, seed: int, window: int = 24,
     steps = env.lane_steps * 2
     cols = src.run(env, soildoze.grade_controller, seed=seed, steps=steps)
     frame_skip = env.sim.frame_skip
-    held = {p: prior[p][0] for p in HELD}
+    held = {"unit_weight": prior["unit_weight"][0], "adhesion": 0.0}
     out = []
     for w in machine_windows(cols, frame_skip, length=window):
         f = fit_window(w, "true", width, fixed=held)
