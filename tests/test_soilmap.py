@@ -149,3 +149,17 @@ def test_soildoze_v0_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, 
 def test_unknown_machine_policy_is_a_clear_error(tmp_path):
     with pytest.raises(dataset.DatasetError, match="policy"):
         dataset.collect("soildoze_v0", 1, tmp_path, policy="nope.zip", progress=False)
+
+
+def test_the_estimator_fits_a_soildoze_v0_dataset(tmp_path):
+    from soildoze import estimate
+
+    dataset.collect("soildoze_v0", 4, tmp_path, seed=0, policy="scripted", duration_s=20.0,
+                    progress=False)
+    r = estimate.evaluate(tmp_path, holdout=0.5, length=12)
+    assert r["test_windows"] >= 1 and set(r) >= {"true"} and "sensed" not in r
+    assert np.isfinite(r["true"]["mae"]["friction_angle"])
+    assert r["true"]["mae"]["adhesion"] >= 0.0  # held at 0, its error is the truth's c_a
+    assert "nan" in estimate.markdown([r])  # the sensed columns: not fitted on a machine
+    with pytest.raises(dataset.DatasetError, match="no held-out window"):
+        estimate.evaluate(tmp_path, holdout=0.5, length=10_000)

@@ -27,8 +27,10 @@ rig's velocity smoothing), ``true_void_ratio``, ``true_relative_density``, ``tru
 ``true_term_gamma``, ``true_term_c``, ``true_term_q``, ``true_term_ca`` (N, whole blade),
 ``true_singular``, ``true_pile_solid_m3``.
 
-Scenes are sources (:class:`EpisodeSource`); the blade rig's is :class:`BladeRigSource`.
-A scene with a machine adds its own source and policies to ``SOURCES``.
+Scenes are sources (:class:`EpisodeSource`): the blade rig's is :class:`BladeRigSource`
+(the columns above); ``--scene soildoze_v0`` is :class:`MachineSource`, the grading env
+under ``--policy random|scripted|PATH`` (an SB3 model), one row per env step, with the
+columns its docstring lists (the truth read per blade slice from the core).
 """
 
 from __future__ import annotations
@@ -450,6 +452,7 @@ class MachineSource:
         self._draw = draw
         probe = soildoze.Sim(scene, None, 0, **self._overrides)
         self._dt = probe.dt * probe.frame_skip
+        self._frame_skip = probe.frame_skip
         self._steps = max(1, round(duration_s / self._dt))
         self._map_shape = probe.map_shape
         doc = tomllib.loads(_scene_text(scene))
@@ -473,6 +476,7 @@ class MachineSource:
             "map_offsets_m": self._offsets,
             "map_across_m": self._across,
             "blade_angle_rad": self._angle,
+            "frame_skip": self._frame_skip,
         }
 
     def scene_doc(self) -> dict[str, Any]:

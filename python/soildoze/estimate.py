@@ -23,7 +23,11 @@ The model of one step (per metre of blade width, times the width):
   blade's own sensed velocity.
 
 Uncertainties are one standard deviation from the Jacobian at the solution:
-``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance.
+``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance; the report gives their
+coverage of the truth on held-out windows and the inflation that would calibrate them.
+
+A machine dataset (``--scene soildoze_v0``) is fitted per window of env steps with the
+simulator's geometry only, ``gamma`` and ``c_a`` held (see :func:`machine_windows`).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
-from soildoze.dataset import load
+from soildoze.dataset import DatasetError, load
 
 #: Parameters in fit order, their display unit's scale and name, and bounds (SI).
 PARAMS = ("friction_angle", "cohesion", "unit_weight", "tool_friction_angle", "adhesion")
@@ -403,24 +407,32 @@ def calibration(errors: NDArray[np.float64], sigmas: NDArray[np.float64]) -> dic
         sigmas: Reported one-sigma, same shape.
 
     Returns:
-        ``within_1_sigma``, ``within_2_sigma`` and ``inflation`` per column (lists).
+        ``within_1_sigma``, ``within_2_sigma`` and ``inflation`` per column (lists; nan
+        for a column whose sigma is 0 everywhere, a parameter held instead of fitted).
     """
-    z = np.abs(errors) / np.maximum(sigmas, 1e-300)
-    return {"within_1_sigma": list(np.mean(z <= 1.0, axis=0)),
-            "within_2_sigma": list(np.mean(z <= 2.0, axis=0)),
-            "inflation": list(np.quantile(z, 0.683, axis=0))}
+    errors, sigmas = np.asarray(errors, float), np.asarray(sigmas, float)
+    held = np.all(~(sigmas > 0.0), axis=0)  # held parameters (sigma 0) are not judged
+    z = np.abs(errors) / np.where(sigmas > 0.0, sigmas, 1.0)
+    nan = np.full(z.shape[1], np.nan)
+    return {"within_1_sigma": list(np.where(held, nan, np.mean(z <= 1.0, axis=0))),
+            "within_2_sigma": list(np.where(held, nan, np.mean(z <= 2.0, axis=0))),
+            "inflation": list(np.where(held, nan, np.quantile(z, 0.683, axis=0)))}
 
 
-def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[str, Any]:
+def evaluate(data: str | Path, holdout: float = 0.3, length: int | None = None,
+             ) -> dict[str, Any]:
     """Fits every held-out window of a dataset with true and with sensed geometry.
 
     The last ``holdout`` share of the episodes (at least one) are held out; the others
-    only calibrate ``kappa``.
+    only calibrate ``kappa``. A machine dataset (``soildoze_v0``) is fitted with the true
+    geometry only (see :func:`machine_windows`), ``gamma`` held at the presets' prior
+    mean and ``c_a`` at 0, as :mod:`soildoze.soilmap` does.
 
     Args:
         data: The dataset folder.
         holdout: Share of episodes held out.
-        length: Steps per window.
+        length: Steps per window (120 physics steps for the rig, 24 env steps for a
+            machine, if None).
 
     Returns:
         A report: per geometry, the mean absolute error and median one-sigma of each
@@ -432,17 +444,38 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
     n_test = max(1, round(holdout * n))
     all_eps = sorted(int(k) for k in manifest["episodes"])
     test_ids = set(all_eps[-n_test:])
-    all_w = windows(manifest, tables, length=length)
+    machine = "map_shape" in manifest["config"]
+    geometries: tuple[str, ...] = GEOMETRIES
+    fixed: dict[str, float] | None = None
+    if machine:
+        from soildoze.soilmap import preset_prior  # noqa: PLC0415 (it imports this module)
+
+        length = length or 24
+        skip = manifest["config"]["frame_skip"]
+        all_w = [w for t in tables for w in machine_windows(
+            {k: t.column(k).to_numpy(zero_copy_only=False) for k in t.column_names
+             if k not in ("height_map", "true_slice_depth", "true_slice_material")},
+            skip, length=length)]
+        geometries = ("true",)
+        fixed = {"unit_weight": preset_prior()["unit_weight"][0], "adhesion": 0.0}
+    else:
+        length = length or 120
+        all_w = windows(manifest, tables, length=length)
     train = [w for w in all_w if w.episode not in test_ids] or all_w
     test = [w for w in all_w if w.episode in test_ids]
-    kappa = calibrate_kappa(train, width)
+    if not test:
+        raise DatasetError(
+            f"{data}: no held-out window of {length} steps in contact; collect longer "
+            "episodes (--duration) or pass a shorter --window"
+        )
+    kappa = 1.0 if machine else calibrate_kappa(train, width)
     report: dict[str, Any] = {"data": str(data), "scene": manifest["config"]["scene"],
                               "episodes": n, "test_episodes": len(test_ids),
                               "test_windows": len(test), "window_steps": length,
                               "kappa": kappa}
-    for geometry in GEOMETRIES:
+    for geometry in geometries:
         errs, sig, f_in, f_next, f_meas_in, f_meas_next = [], [], [], [], [], []
-        fits = [fit_window(w, geometry, width, kappa) for w in test]
+        fits = [fit_window(w, geometry, width, kappa, fixed) for w in test]
         for i, (w, f) in enumerate(zip(test, fits, strict=True)):
             errs.append(f.theta[:5] - np.array([w.truth[p] for p in PARAMS]))
             sig.append(f.sigma[:5])
@@ -485,7 +518,13 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
 def markdown(reports: list[dict[str, Any]]) -> str:
     """The reports as a markdown table (display units)."""
     lines = []
+    nan = float("nan")
+    # A geometry not fitted (the machine's sensed ones) shows as nan.
+    missing = {"mae": dict.fromkeys(PARAMS, nan),
+               **{f"force_{a}_{b}": nan for a in ("rms", "rel")
+                  for b in ("in_window_n", "next_window_n", "in_window", "next_window")}}
     for r in reports:
+        r = {"sensed": missing, "sensed_local": missing, **r}
         lines += [f"### {r['scene']} ({r['data']}): {r['test_windows']} windows of "
                   f"{r['window_steps']} steps in {r['test_episodes']} held-out episodes "
                   f"of {r['episodes']}, kappa = {r['kappa']:.3f}", "",
@@ -529,7 +568,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m soildoze.estimate",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--data", required=True, nargs="+", help="dataset folders")
-    ap.add_argument("--window", type=int, default=120, help="steps per window")
+    ap.add_argument("--window", type=int, default=None,
+                    help="steps per window (120 physics steps for the rig, 24 env steps for a "
+                         "machine)")
     ap.add_argument("--holdout", type=float, default=0.3, help="share of held-out episodes")
     ap.add_argument("--json", help="also write the reports here")
     args = ap.parse_args(argv)
