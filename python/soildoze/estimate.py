@@ -23,7 +23,11 @@ The model of one step (per metre of blade width, times the width):
   blade's own sensed velocity.
 
 Uncertainties are one standard deviation from the Jacobian at the solution:
-``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance.
+``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance; the report gives their
+coverage of the truth on held-out windows and the inflation that would calibrate them.
+
+A machine dataset (``--scene soildoze_v0``) is fitted per window of env steps with the
+simulator's geometry only, ``gamma`` and ``c_a`` held (see :func:`machine_windows`).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
-from soildoze.dataset import load
+from soildoze.dataset import DatasetError, load
 
 #: Parameters in fit order, their display unit's scale and name, and bounds (SI).
 PARAMS = ("friction_angle", "cohesion", "unit_weight", "tool_friction_angle", "adhesion")
@@ -65,6 +69,11 @@ DISPLAY = {
 }
 TANGENT_FADE_S_PER_M = 100.0
 FORCE_FILTER = 0.5
+#: A fit of the ground line local to the edge: 0.1-0.6 m ahead, weights exp(-3 x / m).
+#: A choice of the sensing algorithm (it is the default FEE heuristics' own fit).
+LOCAL_FIT = {"start": 0.1, "cutoff": 0.6, "weight_lambda": 3.0}
+#: Geometry sources of :func:`predict`.
+GEOMETRIES = ("true", "sensed", "sensed_local")
 #: The seed's Vortex figure for its learned estimator (thesis, D_FEE): force error.
 SEED_FORCE_ERROR = "< 2 kN (13 % of the measured force), learned estimator on Vortex data"
 
@@ -82,13 +91,25 @@ class Window:
     sensed: dict[str, NDArray[np.float64]]  # depth, alpha, rho, pile_x, pile_h (2-D)
     true: dict[str, NDArray[np.float64]]  # depth, alpha, rho, surcharge (per m), params
     truth: dict[str, float]  # the soil parameters the window's force came from
+    #: The force filter between two rows (``a^k`` for rows ``k`` physics steps apart).
+    force_filter: float = FORCE_FILTER
+    #: Blade width in contact per row, m (None: the whole blade).
+    width: NDArray[np.float64] | None = None
+    #: The episode's rows the window holds (machine windows).
+    rows: NDArray[np.int64] | None = None
+    #: ``depth, alpha, rho`` sensed by the local fit (:data:`LOCAL_FIT`).
+    sensed_local: dict[str, NDArray[np.float64]] | None = None
 
 
 def sensed_geometry(
     ahead_height: NDArray[np.float64], offsets: NDArray[np.float64], z_edge: NDArray[np.float64],
     angle: NDArray[np.float64], start: float = 0.1, cutoff: float = 2.0,
+    weight_lambda: float = 0.0,
 ) -> dict[str, NDArray[np.float64]]:
-    """``d, alpha, rho`` from the height map ahead, fitted as the seed does (flat weights).
+    """``d, alpha, rho`` from the height map ahead, by a weighted least-squares line.
+
+    The defaults are the seed's D_FEE fit (flat weights to 2 m); ``weight_lambda > 0``
+    weights a sample ``x`` ahead by ``exp(-lambda x)``, a fit local to the edge.
 
     Args:
         ahead_height: Heights ahead of the edge, shape (steps, offsets), m.
@@ -97,6 +118,7 @@ def sensed_geometry(
         angle: Face angles from the horizontal, rad.
         start: First distance used (the cells at the edge are being carved), m.
         cutoff: Last distance used, the seed's ``d_cutoff``, m.
+        weight_lambda: Decay of the weights, 1/m (0: equal weights).
 
     Returns:
         ``depth`` (m, perpendicular to the surface), ``alpha`` and ``rho`` (rad).
@@ -104,9 +126,12 @@ def sensed_geometry(
     use = (offsets >= start - 1e-9) & (offsets <= cutoff + 1e-9)
     x = offsets[use]
     h = ahead_height[:, use]
-    xm = x.mean()
-    slope = ((h - h.mean(axis=1, keepdims=True)) * (x - xm)).sum(axis=1) / ((x - xm) ** 2).sum()
-    z0 = h.mean(axis=1) - slope * xm
+    wt = np.exp(-weight_lambda * x)
+    wt = wt / wt.sum()
+    xm = (wt * x).sum()
+    hm = (h * wt).sum(axis=1, keepdims=True)
+    slope = ((h - hm) * wt * (x - xm)).sum(axis=1) / (wt * (x - xm) ** 2).sum()
+    z0 = hm[:, 0] - slope * xm
     alpha = np.arctan(slope)
     return {"depth": (z0 - z_edge) * np.cos(alpha), "alpha": alpha, "rho": angle + alpha}
 
@@ -137,7 +162,9 @@ def predict(
         theta: ``phi, c, gamma, delta, c_a`` (rad, Pa, N/m^3, rad, Pa), optionally then the
             move-down and move-up reaction pressures (Pa).
         w: The window.
-        geometry: ``"true"`` (the simulator's d, alpha, rho, Q) or ``"sensed"``.
+        geometry: ``"true"`` (the simulator's d, alpha, rho, Q), ``"sensed"`` (the seed's
+            flat 2 m fit of the height map) or ``"sensed_local"`` (:data:`LOCAL_FIT`); both
+            sensed ones take Q from the pile seen ahead.
         width: Blade width, m.
         kappa: Pile to in-situ unit weight ratio for the sensed surcharge.
 
@@ -146,7 +173,8 @@ def predict(
     """
     phi, c, gamma, delta, ca = theta[:5]
     down, up = (theta[5], theta[6]) if len(theta) > 5 else (0.0, 0.0)
-    g = w.true if geometry == "true" else w.sensed
+    g = {"true": w.true, "sensed": w.sensed, "sensed_local": w.sensed_local}[geometry]
+    assert g is not None, f"window has no {geometry} geometry"
     k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
     args = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
                 surface_angle=g["alpha"], friction_angle=phi, cohesion=c, unit_weight=gamma,
@@ -166,14 +194,14 @@ def predict(
     reaction = np.where(t < 0.0, down, up) * area * t
     fx = np.where(g["depth"] > 0, out["fx"], 0.0)
     fz = np.where(g["depth"] > 0, out["fz"] + reaction, 0.0)
-    return _filtered(fx) * width, _filtered(fz) * width
+    wid = width if w.width is None else w.width
+    return _filtered(fx, w.force_filter) * wid, _filtered(fz, w.force_filter) * wid
 
 
-def _filtered(x: NDArray[np.float64]) -> NDArray[np.float64]:
+def _filtered(x: NDArray[np.float64], a: float = FORCE_FILTER) -> NDArray[np.float64]:
     """The force filter ``y_i = a y_(i-1) + (1 - a) x_i``, ``y_0 = x_0``."""
     from scipy.signal import lfilter
 
-    a = FORCE_FILTER
     y, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
     return np.asarray(y)
 
@@ -187,16 +215,19 @@ class Fit:
     cost: float
 
 
-def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fit:
+def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0,
+               fixed: dict[str, float] | None = None) -> Fit:
     """Bounded least squares (scipy ``least_squares``, trf) of ``theta`` on one window.
 
     Three starts across the presets' range; the lowest cost wins.
 
     Args:
         w: The window.
-        geometry: ``"true"`` or ``"sensed"``.
+        geometry: One of :data:`GEOMETRIES`.
         width: Blade width, m.
         kappa: See :func:`predict`.
+        fixed: Parameters (names of :data:`PARAMS`) held at these values (SI) instead of
+            fitted; their sigma is reported as 0.
 
     Returns:
         The estimate and its one-sigma uncertainties (SI).
@@ -204,14 +235,23 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fi
     from scipy.optimize import least_squares
 
     scale = max(float(np.sqrt(np.mean(w.fx**2 + w.fz**2))), 100.0)
+    full = np.zeros(len(_SCALE))
+    free = np.ones(len(_SCALE), bool)
+    for name, value in (fixed or {}).items():
+        j = PARAMS.index(name)
+        free[j] = False
+        full[j] = value / _SCALE[j]
 
     def residual(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        fx, fz = predict(u * _SCALE, w, geometry, width, kappa)
+        x = full.copy()
+        x[free] = u
+        fx, fz = predict(x * _SCALE, w, geometry, width, kappa)
         return np.concatenate([(fx - w.fx) / scale, (fz - w.fz) / scale])
 
     best = None
+    lo, hi = (_LOWER / _SCALE)[free], (_UPPER / _SCALE)[free]
     for x0 in _STARTS:
-        r = least_squares(residual, x0 / _SCALE, bounds=(_LOWER / _SCALE, _UPPER / _SCALE),
+        r = least_squares(residual, (x0 / _SCALE)[free], bounds=(lo, hi),
                           method="trf", x_scale="jac", max_nfev=200)
         if best is None or r.cost < best.cost:
             best = r
@@ -219,8 +259,10 @@ def fit_window(w: Window, geometry: str, width: float, kappa: float = 1.0) -> Fi
     m, n = best.fun.size, best.x.size
     s2 = 2.0 * best.cost / max(m - n, 1)
     cov = np.linalg.pinv(best.jac.T @ best.jac) * s2
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * _SCALE
-    return Fit(best.x * _SCALE, sigma, float(best.cost))
+    theta, sigma = full.copy(), np.zeros(len(_SCALE))
+    theta[free] = best.x
+    sigma[free] = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return Fit(theta * _SCALE, sigma * _SCALE, float(best.cost))
 
 
 def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
@@ -248,6 +290,7 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
         ahead = np.stack(table.column("ahead_height").to_numpy(zero_copy_only=False))
         pile = np.stack(table.column("ahead_pile").to_numpy(zero_copy_only=False))
         sensed = sensed_geometry(ahead, offsets, col["z"], col["angle"])
+        local = sensed_geometry(ahead, offsets, col["z"], col["angle"], **LOCAL_FIT)
         v_face = -col["vx"] * np.cos(col["angle"]) + col["vz"] * np.sin(col["angle"])
         ok = np.zeros(len(col["t"]), bool)
         ok[skip:] = True
@@ -270,6 +313,8 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
                 vz=col["vz"][s],
                 sensed={"depth": sensed["depth"][s], "alpha": sensed["alpha"][s],
                         "rho": sensed["rho"][s], "pile_x": offsets, "pile_h": pile[s]},
+                sensed_local={"depth": local["depth"][s], "alpha": local["alpha"][s],
+                              "rho": local["rho"][s]},
                 true={"depth": col["true_depth"][s], "alpha": col["true_alpha"][s],
                       "rho": col["true_rho"][s], "surcharge": col["true_surcharge"][s] / width},
                 truth=truth,
@@ -296,16 +341,98 @@ def calibrate_kappa(train: list[Window], width: float) -> float:
     return float(np.median(ratios)) if ratios else 1.0
 
 
-def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[str, Any]:
+def machine_windows(cols: dict[str, NDArray[Any]], frame_skip: int, length: int = 12,
+                    skip: int = 3, min_depth: float = 0.02) -> list[Window]:
+    """Windows of a grading episode's columns (``soildoze.dataset.MachineSource``).
+
+    Rows are env steps, ``frame_skip`` physics steps apart, so the force filter between
+    rows is ``a^frame_skip``. The geometry is the simulator's (``true`` only): the
+    machine's height map does not show the surcharge pile. Rows are kept where the edge
+    is at least ``min_depth`` below the ground ahead (sensed) and the FEE cut (truth);
+    a window is ``length`` consecutive kept rows.
+
+    Args:
+        cols: The episode's columns.
+        frame_skip: Physics steps per row.
+        length: Rows per window.
+        skip: Rows left out at the start.
+        min_depth: See above, m.
+
+    Returns:
+        The windows, in order; ``Window.truth`` holds the mean true parameters.
+    """
+    n = len(cols["t"])
+    ok = np.zeros(n, bool)
+    ok[skip:] = True
+    ok &= (cols["edge_above_ground"] < -min_depth) & (cols["true_depth"] > min_depth)
+    ok &= np.isfinite(cols["true_friction_angle"])
+    angle = cols["angle"]
+    v_face = -cols["vx"] * np.cos(angle) + cols["vz"] * np.sin(angle)
+    out: list[Window] = []
+    run: list[int] = []
+    for i in range(n + 1):
+        if i < n and ok[i]:
+            run.append(i)
+            if len(run) < length:
+                continue
+        if len(run) == length:
+            s = np.asarray(run)
+            width = cols["true_cut_width"][s]
+            truth = {"friction_angle": float(np.mean(cols["true_friction_angle"][s])),
+                     "cohesion": float(np.mean(cols["true_cohesion"][s])),
+                     "unit_weight": float(np.mean(cols["true_unit_weight"][s])),
+                     "tool_friction_angle": float(np.mean(cols["true_material_delta"][s])),
+                     "adhesion": float(np.mean(cols["true_material_adhesion"][s]))}
+            out.append(Window(
+                episode=int(cols["episode"][0]) if "episode" in cols else 0,
+                fx=cols["fx"][s], fz=cols["fz"][s], angle=angle[s], v_face=v_face[s],
+                vz=cols["vz"][s], sensed={},
+                true={"depth": cols["true_depth"][s], "alpha": cols["true_alpha"][s],
+                      "rho": cols["true_rho"][s],
+                      "surcharge": cols["true_surcharge"][s] / np.maximum(width, 1e-9)},
+                truth=truth, force_filter=FORCE_FILTER**frame_skip, width=width, rows=s,
+            ))
+        run = []
+    return out
+
+
+def calibration(errors: NDArray[np.float64], sigmas: NDArray[np.float64]) -> dict[str, Any]:
+    """How honest one-sigma uncertainties are: coverage of +-1 and +-2 sigma, per column.
+
+    A calibrated Gaussian covers 68.3 % and 95.4 %. The inflation factor is the one that
+    makes +-1 sigma cover 68.3 % (the 68.3 % quantile of ``|error| / sigma``).
+
+    Args:
+        errors: Estimate minus truth, shape (n, params).
+        sigmas: Reported one-sigma, same shape.
+
+    Returns:
+        ``within_1_sigma``, ``within_2_sigma`` and ``inflation`` per column (lists; nan
+        for a column whose sigma is 0 everywhere, a parameter held instead of fitted).
+    """
+    errors, sigmas = np.asarray(errors, float), np.asarray(sigmas, float)
+    held = np.all(~(sigmas > 0.0), axis=0)  # held parameters (sigma 0) are not judged
+    z = np.abs(errors) / np.where(sigmas > 0.0, sigmas, 1.0)
+    nan = np.full(z.shape[1], np.nan)
+    return {"within_1_sigma": list(np.where(held, nan, np.mean(z <= 1.0, axis=0))),
+            "within_2_sigma": list(np.where(held, nan, np.mean(z <= 2.0, axis=0))),
+            "inflation": list(np.where(held, nan, np.quantile(z, 0.683, axis=0)))}
+
+
+def evaluate(data: str | Path, holdout: float = 0.3, length: int | None = None,
+             ) -> dict[str, Any]:
     """Fits every held-out window of a dataset with true and with sensed geometry.
 
     The last ``holdout`` share of the episodes (at least one) are held out; the others
-    only calibrate ``kappa``.
+    only calibrate ``kappa``. A machine dataset (``soildoze_v0``) is fitted with the true
+    geometry only (see :func:`machine_windows`), ``gamma`` held at the presets' prior
+    mean and ``c_a`` at 0, as :mod:`soildoze.soilmap` does.
 
     Args:
         data: The dataset folder.
         holdout: Share of episodes held out.
-        length: Steps per window.
+        length: Steps per window (120 physics steps for the rig, 24 env steps for a
+            machine, if None).
 
     Returns:
         A report: per geometry, the mean absolute error and median one-sigma of each
@@ -317,17 +444,38 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
     n_test = max(1, round(holdout * n))
     all_eps = sorted(int(k) for k in manifest["episodes"])
     test_ids = set(all_eps[-n_test:])
-    all_w = windows(manifest, tables, length=length)
+    machine = "map_shape" in manifest["config"]
+    geometries: tuple[str, ...] = GEOMETRIES
+    fixed: dict[str, float] | None = None
+    if machine:
+        from soildoze.soilmap import preset_prior  # noqa: PLC0415 (it imports this module)
+
+        length = length or 24
+        skip = manifest["config"]["frame_skip"]
+        all_w = [w for t in tables for w in machine_windows(
+            {k: t.column(k).to_numpy(zero_copy_only=False) for k in t.column_names
+             if k not in ("height_map", "true_slice_depth", "true_slice_material")},
+            skip, length=length)]
+        geometries = ("true",)
+        fixed = {"unit_weight": preset_prior()["unit_weight"][0], "adhesion": 0.0}
+    else:
+        length = length or 120
+        all_w = windows(manifest, tables, length=length)
     train = [w for w in all_w if w.episode not in test_ids] or all_w
     test = [w for w in all_w if w.episode in test_ids]
-    kappa = calibrate_kappa(train, width)
+    if not test:
+        raise DatasetError(
+            f"{data}: no held-out window of {length} steps in contact; collect longer "
+            "episodes (--duration) or pass a shorter --window"
+        )
+    kappa = 1.0 if machine else calibrate_kappa(train, width)
     report: dict[str, Any] = {"data": str(data), "scene": manifest["config"]["scene"],
                               "episodes": n, "test_episodes": len(test_ids),
                               "test_windows": len(test), "window_steps": length,
                               "kappa": kappa}
-    for geometry in ("true", "sensed"):
+    for geometry in geometries:
         errs, sig, f_in, f_next, f_meas_in, f_meas_next = [], [], [], [], [], []
-        fits = [fit_window(w, geometry, width, kappa) for w in test]
+        fits = [fit_window(w, geometry, width, kappa, fixed) for w in test]
         for i, (w, f) in enumerate(zip(test, fits, strict=True)):
             errs.append(f.theta[:5] - np.array([w.truth[p] for p in PARAMS]))
             sig.append(f.sigma[:5])
@@ -341,7 +489,16 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
                 f_next.append(np.sqrt(np.mean((px - nx.fx) ** 2 + (pz - nx.fz) ** 2)))
                 f_meas_next.append(np.mean(np.hypot(nx.fx, nx.fz)))
         e, s = np.array(errs), np.array(sig)
+        # Honest sigmas: coverage on the held-out windows; the inflation factor measured
+        # on the first half of the held-out episodes, its coverage on the second half.
+        eps = np.array([w.episode for w in test])
+        half = eps <= np.median(np.unique(eps)) if len(np.unique(eps)) > 1 else eps == eps
+        factor = np.array(calibration(e[half], s[half])["inflation"])
+        rest = ~half if (~half).any() else half
         report[geometry] = {
+            "calibration": calibration(e, s),
+            "inflation": {p: float(factor[j]) for j, p in enumerate(PARAMS)},
+            "calibration_inflated": calibration(e[rest], s[rest] * factor),
             "mae": {p: float(np.mean(np.abs(e[:, j]))) for j, p in enumerate(PARAMS)},
             "median_abs_error": {p: float(np.median(np.abs(e[:, j]))) for j, p in
                                  enumerate(PARAMS)},
@@ -361,25 +518,46 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int = 120) -> dict[
 def markdown(reports: list[dict[str, Any]]) -> str:
     """The reports as a markdown table (display units)."""
     lines = []
+    nan = float("nan")
+    # A geometry not fitted (the machine's sensed ones) shows as nan.
+    missing = {"mae": dict.fromkeys(PARAMS, nan),
+               **{f"force_{a}_{b}": nan for a in ("rms", "rel")
+                  for b in ("in_window_n", "next_window_n", "in_window", "next_window")}}
     for r in reports:
+        r = {"sensed": missing, "sensed_local": missing, **r}
         lines += [f"### {r['scene']} ({r['data']}): {r['test_windows']} windows of "
                   f"{r['window_steps']} steps in {r['test_episodes']} held-out episodes "
                   f"of {r['episodes']}, kappa = {r['kappa']:.3f}", "",
                   "| quantity | MAE, true geometry | MAE, sensed geometry | cost of sensing |"
-                  " median 1-sigma (true) | within 2 sigma (true) |",
-                  "|---|---|---|---|---|---|"]
+                  " MAE, sensed local fit | median 1-sigma (true) | within 2 sigma (true) |",
+                  "|---|---|---|---|---|---|---|"]
         for p in PARAMS:
             name, unit, f = DISPLAY[p]
             t, s = r["true"]["mae"][p] * f, r["sensed"]["mae"][p] * f
-            lines.append(f"| {name} ({unit}) | {t:.3g} | {s:.3g} | {s - t:+.3g} | "
+            loc = r["sensed_local"]["mae"][p] * f
+            lines.append(f"| {name} ({unit}) | {t:.3g} | {s:.3g} | {s - t:+.3g} | {loc:.3g} | "
                          f"{r['true']['median_sigma'][p] * f:.3g} | "
                          f"{r['true']['within_2_sigma'][p]:.0%} |")
         for key, label in (("in_window", "force, fitted window"),
                            ("next_window", "force, next window")):
             t, s = r["true"][f"force_rms_{key}_n"], r["sensed"][f"force_rms_{key}_n"]
             tr, sr = r["true"][f"force_rel_{key}"], r["sensed"][f"force_rel_{key}"]
+            lo, lr = (r["sensed_local"][f"force_rms_{key}_n"],
+                      r["sensed_local"][f"force_rel_{key}"])
             lines.append(f"| {label} (kN RMS) | {t / 1e3:.3g} ({tr:.1%}) | "
-                         f"{s / 1e3:.3g} ({sr:.1%}) | {(s - t) / 1e3:+.3g} | | |")
+                         f"{s / 1e3:.3g} ({sr:.1%}) | {(s - t) / 1e3:+.3g} | "
+                         f"{lo / 1e3:.3g} ({lr:.1%}) | | |")
+        lines += ["", "Calibration of the reported sigma (true geometry; share of held-out "
+                  "windows whose truth lies within +-1 / +-2 sigma; a calibrated Gaussian "
+                  "gives 68 % / 95 %), the inflation factor measured on the first half of "
+                  "the held-out episodes and the coverage it gives on the second half:", "",
+                  "| quantity | +-1 sigma | +-2 sigma | inflation | +-1 / +-2 sigma inflated |",
+                  "|---|---|---|---|---|"]
+        cal, inf = r["true"]["calibration"], r["true"]["calibration_inflated"]
+        for j, p in enumerate(PARAMS):
+            lines.append(f"| {DISPLAY[p][0]} | {cal['within_1_sigma'][j]:.0%} | "
+                         f"{cal['within_2_sigma'][j]:.0%} | x{r['true']['inflation'][p]:.2f} | "
+                         f"{inf['within_1_sigma'][j]:.0%} / {inf['within_2_sigma'][j]:.0%} |")
         lines += ["", f"Mean measured force {r['true']['mean_measured_force_n'] / 1e3:.3g} kN. "
                   f"Seed, for comparison: {SEED_FORCE_ERROR}.", ""]
     return "\n".join(lines)
@@ -390,7 +568,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m soildoze.estimate",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--data", required=True, nargs="+", help="dataset folders")
-    ap.add_argument("--window", type=int, default=120, help="steps per window")
+    ap.add_argument("--window", type=int, default=None,
+                    help="steps per window (120 physics steps for the rig, 24 env steps for a "
+                         "machine)")
     ap.add_argument("--holdout", type=float, default=0.3, help="share of held-out episodes")
     ap.add_argument("--json", help="also write the reports here")
     args = ap.parse_args(argv)
