@@ -137,6 +137,8 @@ def test_soildoze_v0_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, 
         assert hm.shape[1] == cfg["map_shape"][0] * cfg["map_shape"][1]
         for k in ("fx", "fz", "x", "z"):
             assert np.all(np.isfinite(t.column(k).to_numpy()))
+        # The point-mass carrier has no tracks.
+        assert np.all(np.isnan(t.column("track_slip_left").to_numpy()))
     if policy == "scripted":
         # The grade controller cuts: the truth of the soil cut is there and is the draw's.
         t = tables[0]
@@ -144,6 +146,16 @@ def test_soildoze_v0_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, 
         assert cut.sum() > 5
         assert np.all(t.column("true_term_gamma").to_numpy()[cut] >= 0)
         assert np.all(t.column("true_depth").to_numpy()[cut] > 0)
+
+
+def test_the_track_loaders_dataset_records_its_tracks(tmp_path):
+    dataset.collect("soildoze_ctl_v0", 1, tmp_path, seed=0, policy="scripted", duration_s=2.0,
+                    progress=False)
+    _, (t,) = dataset.load(tmp_path)
+    for k in ("track_slip_left", "track_slip_right", "track_load", "chassis_pitch", "arm_lift"):
+        assert np.all(np.isfinite(t.column(k).to_numpy())), k
+    # Its weight (40 kN) rests on the tracks, less what the blade takes.
+    assert np.mean(t.column("track_load").to_numpy()) > 20_000.0
 
 
 def test_unknown_machine_policy_is_a_clear_error(tmp_path):

@@ -1,8 +1,8 @@
-"""Write the README's frame of SoilDoze-v0: ``python training/frame.py docs/soildoze_v0.png``.
+"""Write the README's frames: ``python training/frame.py docs/soildoze_v0.png [ENV_ID]``.
 
-The scripted baseline grades seed 0 for 150 steps (half the lane); the frame shows the
-terrain shaded and coloured by cut (red) and fill (blue) against the target, the carrier
-and the blade.
+The scripted baseline grades seed 0 for 150 steps (half the lane) on ``ENV_ID``
+(``SoilDoze-v0`` by default, or ``SoilDozeCTL-v0``); the frame shows the terrain shaded
+and coloured by cut (red) and fill (blue) against the target, the machine and the blade.
 """
 
 from __future__ import annotations
@@ -15,9 +15,14 @@ import imageio.v2 as imageio
 import soildoze
 
 
-def main(out: str) -> None:
-    """Renders and writes the frame."""
-    env = gym.make("SoilDoze-v0", render_mode="rgb_array")
+def main(out: str, env_id: str = "SoilDoze-v0") -> None:
+    """Renders and writes the frame.
+
+    Args:
+        out: PNG path.
+        env_id: a registered SoilDoze id.
+    """
+    env = gym.make(env_id, render_mode="rgb_array")
     obs, _ = env.reset(seed=0)
     for _ in range(150):
         obs, *_ = env.step(soildoze.grade_controller(obs))
@@ -25,4 +30,4 @@ def main(out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "docs/soildoze_v0.png")
+    main(*(sys.argv[1:3] if len(sys.argv) > 1 else ["docs/soildoze_v0.png"]))

@@ -10,9 +10,10 @@ The soil mechanics are importable directly:
 >>> sand.properties(0.5)["unit_weight"]  # N/m^3 at 50 % relative density  # doctest: +SKIP
 
 Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (heightfield
-soil with a surcharge pile, the blade on a compact track loader) and
-``SoilDozeParticles-v0`` (the disturbed soil as particles):
-``gymnasium.make("SoilDoze-v0")``.
+soil with a surcharge pile, the blade on a point-mass carrier), ``SoilDozeCTL-v0`` (the
+same lane with the compact track loader carrying the blade: tracks, slip, sinkage, the
+blade following the chassis over the ground) and ``SoilDozeParticles-v0`` (the disturbed
+soil as particles): ``gymnasium.make("SoilDoze-v0")``.
 """
 
 import gymnasium as _gym
@@ -41,6 +42,7 @@ from soildoze.vector import SoilDozeVectorEnv
 #: at the commanded speed (16 m at 0.8 m/s, 15 steps/s: 300).
 ENV_IDS = {
     "SoilDoze-v0": "soildoze_v0",
+    "SoilDozeCTL-v0": "soildoze_ctl_v0",
     "SoilDozeParticles-v0": "soildoze_particles_v0",
 }
 

@@ -28,9 +28,10 @@ rig's velocity smoothing), ``true_void_ratio``, ``true_relative_density``, ``tru
 ``true_singular``, ``true_pile_solid_m3``.
 
 Scenes are sources (:class:`EpisodeSource`): the blade rig's is :class:`BladeRigSource`
-(the columns above); ``--scene soildoze_v0`` is :class:`MachineSource`, the grading env
-under ``--policy random|scripted|PATH`` (an SB3 model), one row per env step, with the
-columns its docstring lists (the truth read per blade slice from the core).
+(the columns above); ``--scene soildoze_v0`` (or ``soildoze_ctl_v0``, the compact track
+loader's lane) is :class:`MachineSource`, the grading env under ``--policy
+random|scripted|PATH`` (an SB3 model), one row per env step, with the columns its
+docstring lists (the truth read per blade slice from the core).
 """
 
 from __future__ import annotations
@@ -536,6 +537,13 @@ class MachineSource:
             put("fx", f[0])
             put("fy", f[1])
             put("fz", f[2])
+            # The machine's own senses (NaN on the point-mass carrier).
+            slip = info.get("track_slip", [math.nan, math.nan])
+            put("track_slip_left", float(slip[0]))
+            put("track_slip_right", float(slip[1]))
+            put("track_load", float(np.sum(info.get("track_load_n", [math.nan]))))
+            put("chassis_pitch", float(info.get("chassis_yaw_pitch_roll_rad", [0, math.nan])[1]))
+            put("arm_lift", float(info.get("arm_lift_rad", math.nan)))
             put("edge_above_ground", proprio[0])
             put("edge_above_target", proprio[1])
             put("height_map", obs[:n_map].astype(np.float64))
@@ -614,12 +622,14 @@ SOURCES: dict[str, Callable[..., EpisodeSource]] = {
     "blade_fee": lambda **kw: BladeRigSource("blade_fee", **kw),
     "blade_default": lambda **kw: BladeRigSource("blade_default", **kw),
     "soildoze_v0": lambda **kw: MachineSource("soildoze_v0", **kw),
+    "soildoze_ctl_v0": lambda **kw: MachineSource("soildoze_ctl_v0", **kw),
 }
 #: Policies by scene (a machine scene also takes the path of an SB3 model).
 POLICIES: dict[str, tuple[str, ...]] = {
     "blade_fee": tuple(RIG_POLICIES),
     "blade_default": tuple(RIG_POLICIES),
     "soildoze_v0": ("random", "scripted"),
+    "soildoze_ctl_v0": ("random", "scripted"),
 }
 
 

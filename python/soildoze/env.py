@@ -18,23 +18,26 @@ _ENV_KWARGS = ("scene", "soil", "render_mode", "render_width", "render_height")
 class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Grade a lane of procedurally generated, deformable ground to a level target.
 
-    The 2.13 m dozer blade of a 4-tonne compact track loader (``envs/vehicles/ctl.toml``)
-    is carried along a lane of mounds, ruts and noise (all drawn from the seed) at a
-    commanded belt speed: its tracks drive with Janosi-Hanamoto slip and Bekker sinkage,
-    the soil's cutting resistance can exceed their traction (the machine slows and
-    stalls), and the blade hangs on the loader arms and follows the chassis over the
-    ground. The agent raises, lowers and pitches the blade so that the lane ends at the
-    target grade. The soil is a layered heightfield cut by the Fundamental Equation of
-    Earthmoving, the carved soil a surcharge pile (or particles, in
-    ``SoilDozeParticles-v0``). ``vehicle=False`` carries the blade on a point-mass
-    machine instead (30 kN drawbar pull, the edge's lift 0.5 m/s).
+    A 2 m dozer blade is carried along a lane of mounds, ruts and noise (all drawn from
+    the seed) at a commanded speed by a 4-tonne machine whose drawbar pull the soil's
+    cutting resistance can exceed (it slows and stalls). The agent raises, lowers and
+    pitches the blade so that the lane ends at the target grade. The soil is a layered
+    heightfield cut by the Fundamental Equation of Earthmoving, the carved soil a
+    surcharge pile (or particles, in ``SoilDozeParticles-v0``).
+
+    In ``SoilDozeCTL-v0`` the compact track loader of ``envs/vehicles/ctl.toml`` carries
+    its 2.13 m blade instead: its tracks drive at the commanded belt speed with
+    Janosi-Hanamoto slip and Bekker sinkage and stall in a cut their traction cannot push,
+    and the blade hangs on the loader arms and follows the chassis over the ground; it
+    starts at rest. ``vehicle=False`` takes the machine out of a scene.
 
     ## Action Space
-    ``Box(-1, 1, (2,), float32)``: the blade's lift rate (positive raises; 1 is the arms'
-    full 0.4 rad/s, about 1.2 m/s at the edge; ``task.max_lift_rate_m_s`` on the
-    point-mass carrier) and pitch rate (positive tips the top forward; 1 is 0.8 rad/s).
-    Values outside [-1, 1] are clipped; NaN, infinite or wrongly shaped actions raise
-    ``ValueError`` (``soildoze.InvalidAction``) and leave the state unchanged.
+    ``Box(-1, 1, (2,), float32)``: the blade's lift rate (positive raises; 1 is
+    ``task.max_lift_rate_m_s``, 0.5 m/s at the edge, 1.16 m/s on the CTL, up to
+    ``task.max_edge_height_m``, 1 m, above the ground) and pitch rate (positive tips the
+    top forward; 1 is 0.8 rad/s). Values outside [-1, 1] are clipped; NaN, infinite or
+    wrongly shaped actions raise ``ValueError`` (``soildoze.InvalidAction``) and leave
+    the state unchanged.
 
     ## Observation Space
     A flat ``float32`` vector (so MLP policies take it as it is; a CNN would want an
@@ -46,7 +49,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     - ``obs[128:]``: the edge's height above the ground just ahead (m), above the target
       (m), the pitch (rad), the lift rate (m/s), the pitch rate (rad/s), the speed over
       the commanded speed, the soil's resistance over the drawbar pull, the soil's
-      force along travel and up over the drawbar pull, and the tracks' mean slip.
+      force along travel and up over the drawbar pull, and the tracks' mean slip (0 on
+      the point-mass carrier).
 
     ## Rewards
     ``reward_progress`` (the reduction of the volume error ``sum |h - target| dA`` over
@@ -56,9 +60,9 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     sum to the reward.
 
     ## Starting State
-    The blade 0.1 m above the ground at the lane's start, level, the machine at rest
-    behind it (the point-mass carrier starts at speed); the terrain and the soil strata
-    from the scene, randomised by the seed.
+    The blade 0.1 m above the ground at the lane's start, level, the machine at speed (the
+    CTL at rest behind it); the terrain and the soil strata from the scene, randomised by
+    the seed.
 
     ## Episode End
     Terminated when the blade reaches the lane's end or after 30 steps (2 s) stalled in

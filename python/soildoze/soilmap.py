@@ -198,6 +198,15 @@ class Interaction:
     truth: dict[str, float]
 
 
+def _survey(obs: np.ndarray) -> np.ndarray:
+    """The scripted grader without its stall guard.
+
+    A guard that lifts out of a cut midway changes the cut's geometry within a window,
+    which the estimator takes as steady.
+    """
+    return soildoze.grade_controller(obs, stall_ratio=np.inf, slow_fraction=-np.inf)
+
+
 def site_interactions(scene: str, seed: int, window: int = 24,
                       prior: dict[str, tuple[float, float]] | None = None,
                       ) -> tuple[list[Interaction], dict[str, NDArray[Any]], dict[str, Any]]:
@@ -231,7 +240,7 @@ def site_interactions(scene: str, seed: int, window: int = 24,
     lane = (((xc >= t["lane_start_x_m"]) & (xc <= t["lane_end_x_m"]))[None, :]
             & (np.abs(yc) <= 0.5 * width)[:, None])
     steps = env.lane_steps * 2
-    cols = src.run(env, soildoze.grade_controller, seed=seed, steps=steps)
+    cols = src.run(env, _survey, seed=seed, steps=steps)
     frame_skip = env.sim.frame_skip
     held = {"unit_weight": prior["unit_weight"][0], "adhesion": 0.0}
     out = []

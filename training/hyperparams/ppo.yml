@@ -12,6 +12,21 @@ SoilDoze-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+# The compact track loader's lane: SoilDoze-v0's settings. Not tuned: in 1M steps PPO
+# with them kept the blade raised (a return of 0; README, "Training").
+SoilDozeCTL-v0:
+  n_envs: 8
+  policy: MlpPolicy
+  normalize_reward: true
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy

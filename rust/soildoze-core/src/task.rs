@@ -300,8 +300,20 @@ impl GradingTask {
         let mut force = [0.0; 3];
         if let Some(m) = self.machine.as_deref_mut() {
             let belt = c.speed_m_s / m.config.tracks.max_speed_m_s;
-            let cmd = CtlCommand { tracks: [belt; 2], lift: a[0], pitch: a[1] };
+            // The task's lift and pitch ranges, as on the point-mass carrier: the edge's
+            // lift rate at most `max_lift_rate_m_s`, the blade no higher than
+            // `max_edge_height_m` above the ground (a grading operator's range, not the
+            // arms' full 3.8 m).
+            let (p, q) = (m.config.arm.pivot_m, m.config.arm.blade_pivot_m);
+            let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
+            let lift_scale = (c.max_lift_rate_m_s / (m.config.arm.max_rate_rad_s * reach)).min(1.0);
+            let pitch_scale = (c.max_pitch_rate_rad_s / m.config.blade.pitch_max_rate_rad_s).min(1.0);
             for _ in 0..c.frame_skip {
+                let e = m.blade_pose().edge;
+                let high = e[2] - self.world.grid.sample(e[0], e[1]) >= c.max_edge_height_m;
+                let lift = if high { a[0].min(0.0) } else { a[0] };
+                let cmd =
+                    CtlCommand { tracks: [belt; 2], lift: lift * lift_scale, pitch: a[1] * pitch_scale };
                 m.step(&mut self.world, &cmd);
                 force = m.state.blade_force;
                 if m.state.speed < c.stall_speed_fraction * c.speed_m_s {
@@ -312,8 +324,6 @@ impl GradingTask {
             self.edge = m.state.blade_pose.edge;
             self.pitch = m.state.pitch;
             // The edge's vertical speed from the arms' rate over their reach.
-            let (p, q) = (m.config.arm.pivot_m, m.config.arm.blade_pivot_m);
-            let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
             self.rates = [m.state.rates[0] * reach, m.state.rates[1]];
         } else {
             for _ in 0..c.frame_skip {

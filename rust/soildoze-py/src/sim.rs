@@ -176,7 +176,8 @@ impl PySim {
     }
 
     /// A top-down frame (height, width, 3) uint8: terrain shaded and coloured by cut (red)
-    /// and fill (blue) against the target, the carrier, the blade, particles.
+    /// and fill (blue) against the target, the machine (its tracks and body, or the
+    /// point-mass carrier's outline), the blade, particles.
     #[pyo3(signature = (width = 640, height = 128))]
     fn render<'py>(
         &self,
@@ -190,14 +191,39 @@ impl PySim {
             let target = vec![task.config.target_height_m; g.nx() * g.ny()];
             let e = task.edge();
             let half = 0.5 * task.world.blade.width;
-            let carrier = Polygon {
-                points: vec![[e[0] - 4.0, -0.9], [e[0] - 1.1, -0.9], [e[0] - 1.1, 0.9], [e[0] - 4.0, 0.9]],
-                color: [240, 180, 20],
+            let yellow = [240, 180, 20];
+            let (polygons, yaw) = match task.machine() {
+                // The tracks first, the body over them.
+                Some(m) => {
+                    let [body, left, right] = m.outlines();
+                    let track = |p: [[f64; 2]; 4]| Polygon { points: p.to_vec(), color: [60, 60, 60] };
+                    (
+                        vec![track(left), track(right), Polygon { points: body.to_vec(), color: yellow }],
+                        m.state.yaw,
+                    )
+                }
+                None => (
+                    vec![Polygon {
+                        points: vec![
+                            [e[0] - 4.0, -0.9],
+                            [e[0] - 1.1, -0.9],
+                            [e[0] - 1.1, 0.9],
+                            [e[0] - 4.0, 0.9],
+                        ],
+                        color: yellow,
+                    }],
+                    0.0,
+                ),
             };
-            let blade = Segment { a: [e[0], -half], b: [e[0], half], width_m: 0.12, color: [30, 30, 30] };
+            let (s, c) = yaw.sin_cos();
+            let blade = Segment {
+                a: [e[0] + s * half, e[1] - c * half],
+                b: [e[0] - s * half, e[1] + c * half],
+                width_m: 0.12,
+                color: [30, 30, 30],
+            };
             let particles: Vec<[f64; 3]> =
                 task.world.particles.as_ref().map_or_else(Vec::new, |p| p.pos.clone());
-            let polygons = [carrier];
             let segments = [blade];
             let overlay = Overlay { polygons: &polygons, segments: &segments, particles: &particles };
             render_top_down(g, Some(&target), &View::of_grid(g), &overlay, width, height, &Style::default())

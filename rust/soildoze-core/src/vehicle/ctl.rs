@@ -570,6 +570,20 @@ impl Ctl {
         );
     }
 
+    /// Top-down outlines, world (x, y), m: the chassis' body between the tracks, then the
+    /// left and right tracks' ground contact (for drawing).
+    pub fn outlines(&self) -> [[[f64; 2]; 4]; 3] {
+        let t = &self.config.tracks;
+        let hx = self.config.chassis.half_extents_m[0];
+        let rect = |u0: f64, u1: f64, v0: f64, v1: f64| {
+            [[u0, v0], [u1, v0], [u1, v1], [u0, v1]].map(|[u, v]| self.ground_xy((u, v)))
+        };
+        let (l, w) = (0.5 * t.contact_length_m, 0.5 * t.width_m);
+        let g = 0.5 * t.gauge_m;
+        // The body drawn between the tracks, so that they show.
+        [rect(-hx, hx, -(g - w), g - w), rect(-l, l, g - w, g + w), rect(-l, l, -g - w, -g + w)]
+    }
+
     /// The step length, s.
     pub fn dt(&self) -> f64 {
         self.dt
