@@ -89,19 +89,24 @@ def test_overrides_and_bad_kwargs() -> None:
         gym.make("SoilDoze-v0", render_mode="bogus")
 
 
-def _rollout(seed: int) -> str:
-    env = gym.make("SoilDoze-v0")
+def _rollout(seed: int, env_id: str = "SoilDoze-v0") -> str:
+    env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     digest = [obs.tobytes().hex()]
     for _ in range(50):
         obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-        digest.append(obs.tobytes().hex() + repr(float(r)) + repr(info["blade_force_n"]))
+        # Every info value too (the machine's tracks, attitude, FEE terms, ...).
+        digest.append(obs.tobytes().hex() + repr(float(r)) + repr(sorted(info.items())))
     return json.dumps(digest)
 
 
-def test_same_seed_same_bytes_in_two_processes_and_seeds_differ() -> None:
-    code = "import sys; sys.path[:0] = [%r]; from test_env import _rollout; print(_rollout(7))"
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_seed_same_bytes_in_two_processes_and_seeds_differ(env_id: str) -> None:
+    code = (
+        "import sys; sys.path[:0] = [%r]; from test_env import _rollout; "
+        f"print(_rollout(7, {env_id!r}))"
+    )
     here = __file__.rsplit("/", 1)[0]
     outs = [
         subprocess.run(
@@ -109,8 +114,8 @@ def test_same_seed_same_bytes_in_two_processes_and_seeds_differ() -> None:
         ).stdout
         for _ in range(2)
     ]
-    assert outs[0] == outs[1] == _rollout(7) + "\n"
-    assert _rollout(8) != _rollout(7)
+    assert outs[0] == outs[1] == _rollout(7, env_id) + "\n"
+    assert _rollout(8, env_id) != _rollout(7, env_id)
 
 
 def test_rgb_frame_is_not_blank() -> None:
