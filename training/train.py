@@ -63,9 +63,15 @@ def next_run_dir(log_dir: Path, algo: str, env_id: str) -> Path:
     return run
 
 
-def make_vec(env_id: str, n_envs: int, seed: int) -> VecEnv:
-    """The native vector env behind SB3's VecEnv interface, with episode statistics."""
-    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+def make_vec(env_id: str, n_envs: int, seed: int, **env_kwargs: Any) -> VecEnv:
+    """The native vector env behind SB3's VecEnv interface, with episode statistics.
+
+    ``env_kwargs`` are scene overrides (rl-zoo's ``env_kwargs``), e.g.
+    ``{"task.max_lift_rate_m_s": 0.5}``.
+    """
+    venv = gym.make_vec(
+        env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs
+    )
     return VecMonitor(NativeVecEnv(venv, seed=seed))
 
 
@@ -87,6 +93,7 @@ def main(argv: list[str] | None = None) -> Path:
     n_envs = args.n_envs or int(params.pop("n_envs", 1))
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
+    env_kwargs = dict(params.pop("env_kwargs", None) or {})
     # The progress reward is a few thousandths per step: scale it by its running return
     # (rl-zoo's `normalize`); observations are already in metres within +-2.
     normalize_reward = bool(params.pop("normalize_reward", False))
@@ -99,15 +106,16 @@ def main(argv: list[str] | None = None) -> Path:
         "n_envs": n_envs,
         "device": args.device,
         "policy": policy,
+        "env_kwargs": env_kwargs,
         "hyperparams": params,
         "argv": sys.argv if argv is None else argv,
         "soildoze": soildoze.__version__,
     }
     (run / "config.yml").write_text(yaml.safe_dump(json.loads(json.dumps(frozen, default=str))))
-    env = make_vec(args.env, n_envs, args.seed)
+    env = make_vec(args.env, n_envs, args.seed, **env_kwargs)
     if normalize_reward:
         env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=params.get("gamma", 0.99))
-    eval_env = make_vec(args.env, 1, args.seed + 10_000)
+    eval_env = make_vec(args.env, 1, args.seed + 10_000, **env_kwargs)
     if normalize_reward:
         # EvalCallback syncs statistics between like-wrapped envs; it reports raw returns.
         eval_env = VecNormalize(eval_env, norm_obs=False, norm_reward=False, training=False)

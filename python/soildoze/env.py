@@ -28,14 +28,16 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     In ``SoilDozeCTL-v0`` the compact track loader of ``envs/vehicles/ctl.toml`` carries
     its 2.13 m blade instead: its tracks drive at the commanded belt speed with
     Janosi-Hanamoto slip and Bekker sinkage and stall in a cut their traction cannot push,
-    and the blade hangs on the loader arms and follows the chassis over the ground; it
-    starts at rest. ``vehicle=False`` takes the machine out of a scene.
+    and the blade hangs on the loader arms; it starts at rest. Its lift command is grade
+    hold, as on a dozer's machine-control system: it moves a target elevation for the
+    edge, which the arms servo the edge onto at up to their full rate whatever the chassis
+    does over the ground. ``vehicle=False`` takes the machine out of a scene.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: the blade's lift rate (positive raises; 1 is
-    ``task.max_lift_rate_m_s``, 0.5 m/s at the edge, 1.16 m/s on the CTL, up to
-    ``task.max_edge_height_m``, 1 m, above the ground) and pitch rate (positive tips the
-    top forward; 1 is 0.8 rad/s). Values outside [-1, 1] are clipped; NaN, infinite or
+    ``task.max_lift_rate_m_s``, 0.5 m/s at the edge (on the CTL: of its grade-hold
+    target), up to ``task.max_edge_height_m``, 1 m, above the ground) and pitch rate
+    (positive tips the top forward; 1 is 0.8 rad/s). Values outside [-1, 1] are clipped; NaN, infinite or
     wrongly shaped actions raise ``ValueError`` (``soildoze.InvalidAction``) and leave
     the state unchanged.
 

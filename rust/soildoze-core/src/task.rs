@@ -72,6 +72,9 @@ pub struct TaskConfig {
     pub random_soils: Vec<String>,
 }
 
+/// How far the machine's grade-hold target may lead the edge, m.
+const HOLD_SLACK_M: f64 = 0.05;
+
 /// Length of the proprioception vector (see [`GradingTask::observe`]).
 pub const PROPRIO_LEN: usize = 10;
 
@@ -139,6 +142,8 @@ pub struct GradingTask {
     /// The compact track loader, when the scene has a `[vehicle]`; the point-mass carrier
     /// (`edge`, `pitch`, `speed`, `rates`) otherwise.
     machine: Option<Box<Ctl>>,
+    /// The machine's grade-hold target: the edge's elevation, m.
+    hold_z: f64,
 }
 
 impl GradingTask {
@@ -205,10 +210,12 @@ impl GradingTask {
             config,
             lane,
             machine,
+            hold_z: z0,
         };
         if let Some(m) = &task.machine {
             task.speed = m.state.speed;
             task.edge = m.state.blade_pose.edge;
+            task.hold_z = task.edge[2];
         }
         let (volume, rms) = task.grade_errors();
         task.error = volume;
@@ -300,21 +307,29 @@ impl GradingTask {
         let mut force = [0.0; 3];
         if let Some(m) = self.machine.as_deref_mut() {
             let belt = c.speed_m_s / m.config.tracks.max_speed_m_s;
-            // The task's lift and pitch ranges, as on the point-mass carrier: the edge's
-            // lift rate at most `max_lift_rate_m_s`, the blade no higher than
-            // `max_edge_height_m` above the ground (a grading operator's range, not the
-            // arms' full 3.8 m).
+            // Grade hold, as machine-control systems on real dozers do: the lift command
+            // moves a target elevation for the edge (at up to `max_lift_rate_m_s`, no
+            // higher than `max_edge_height_m` above the ground), and the arms servo the
+            // edge onto it at up to their full rate, whatever the chassis does over the
+            // ground. Pitch commands pass to the tilt cylinders within the task's rate.
             let (p, q) = (m.config.arm.pivot_m, m.config.arm.blade_pivot_m);
             let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
-            let lift_scale = (c.max_lift_rate_m_s / (m.config.arm.max_rate_rad_s * reach)).min(1.0);
+            let edge_rate = m.config.arm.max_rate_rad_s * reach;
             let pitch_scale = (c.max_pitch_rate_rad_s / m.config.blade.pitch_max_rate_rad_s).min(1.0);
             for _ in 0..c.frame_skip {
                 let e = m.blade_pose().edge;
-                let high = e[2] - self.world.grid.sample(e[0], e[1]) >= c.max_edge_height_m;
-                let lift = if high { a[0].min(0.0) } else { a[0] };
-                let cmd =
-                    CtlCommand { tracks: [belt; 2], lift: lift * lift_scale, pitch: a[1] * pitch_scale };
+                let g = &self.world.grid;
+                let floor =
+                    g.cell_at(e[0], e[1]).map_or(f64::NEG_INFINITY, |(ix, iy)| g.bedrock()[g.index(ix, iy)]);
+                let top = g.sample(e[0], e[1]) + c.max_edge_height_m;
+                self.hold_z = (self.hold_z + a[0] * c.max_lift_rate_m_s * dt).clamp(floor, top.max(floor));
+                let lift = ((self.hold_z - e[2]) / (edge_rate * dt)).clamp(-1.0, 1.0);
+                let cmd = CtlCommand { tracks: [belt; 2], lift, pitch: a[1] * pitch_scale };
                 m.step(&mut self.world, &cmd);
+                // No wind-up: where the arms cannot follow (their stops, a relief valve),
+                // the target stays within reach of the edge.
+                let z = m.blade_pose().edge[2];
+                self.hold_z = self.hold_z.clamp(z - HOLD_SLACK_M, z + HOLD_SLACK_M);
                 force = m.state.blade_force;
                 if m.state.speed < c.stall_speed_fraction * c.speed_m_s {
                     stalled_steps += 1;
