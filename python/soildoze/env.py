@@ -37,9 +37,9 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``Box(-1, 1, (2,), float32)``: the blade's lift rate (positive raises; 1 is
     ``task.max_lift_rate_m_s``, 0.5 m/s at the edge (on the CTL: of its grade-hold
     target), up to ``task.max_edge_height_m``, 1 m, above the ground) and pitch rate
-    (positive tips the top forward; 1 is 0.8 rad/s). Values outside [-1, 1] are clipped; NaN, infinite or
-    wrongly shaped actions raise ``ValueError`` (``soildoze.InvalidAction``) and leave
-    the state unchanged.
+    (positive tips the top forward; 1 is 0.8 rad/s). Values outside [-1, 1] are
+    clipped; NaN, infinite or wrongly shaped actions raise ``ValueError``
+    (``soildoze.InvalidAction``) and leave the state unchanged.
 
     ## Observation Space
     A flat ``float32`` vector (so MLP policies take it as it is; a CNN would want an
