@@ -38,10 +38,11 @@ fn main() {
     let off =
         |keys: &[&str]| keys.iter().map(|k| (k.to_string(), OverrideValue::Bool(false))).collect::<Vec<_>>();
     println!("CTL on ctl_default (20 x 6 m, 0.1 m cells), belts at 1 m/s, dt = 1/60 s (best of 5)");
-    let alone = per_step_us("blade raised, no erosion or compaction", &off(&["erosion", "compaction"]), 0.3);
-    let cut = per_step_us("blade cutting, no erosion or compaction", &off(&["erosion", "compaction"]), 0.0);
+    // The two run different motions (a raised blade lets the machine reach its belt speed),
+    // so their difference is not the blade's share: compare like with like below.
+    per_step_us("blade raised, no erosion or compaction", &off(&["erosion", "compaction"]), 0.3);
+    per_step_us("blade cutting, no erosion or compaction", &off(&["erosion", "compaction"]), 0.0);
     per_step_us("blade cutting, compaction only", &off(&["erosion"]), 0.0);
     per_step_us("blade cutting, erosion only", &off(&["compaction"]), 0.0);
-    let all = per_step_us("blade cutting, erosion + compaction (the scene)", &[], 0.0);
-    println!("blade's soil forces and carving: {:.0}% of the cutting step; erosion and compaction: {:.0}% of the scene's", 100.0 * (cut - alone) / cut, 100.0 * (all - cut) / all);
+    per_step_us("blade cutting, erosion + compaction (the scene)", &[], 0.0);
 }

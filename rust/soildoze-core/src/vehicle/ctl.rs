@@ -451,10 +451,9 @@ impl Ctl {
     fn track_sinkage(&self, soil: &SoilWorld, k: usize) -> f64 {
         let t = &self.config.tracks;
         let p = self.settled_loads[k] / (t.width_m * t.contact_length_m);
-        let offsets: Vec<_> = self.track_offsets(k).collect();
-        let sum: f64 = offsets
-            .iter()
-            .map(|&o| {
+        let sum: f64 = self
+            .track_offsets(k)
+            .map(|o| {
                 let [x, y] = self.ground_xy(o);
                 soil.soil_at(x, y).map_or(0.0, |(m, _)| {
                     let z = bekker_sinkage(p, t.width_m, &soil.materials[m].material.terramechanics);
@@ -467,7 +466,7 @@ impl Ctl {
                 })
             })
             .sum();
-        sum / offsets.len() as f64
+        sum / t.points as f64
     }
 
     /// Lays the chassis on the least-squares plane through its tracks' ground points (the
@@ -475,7 +474,7 @@ impl Ctl {
     /// rigid track rests on the crests it spans. Keeps the heading.
     fn place(&mut self, soil: &SoilWorld) {
         let points: Vec<(f64, f64, f64)> = (0..2)
-            .flat_map(|k| self.track_offsets(k).map(move |o| (k, o)).collect::<Vec<_>>())
+            .flat_map(|k| self.track_offsets(k).map(move |o| (k, o)))
             .map(|(k, (u, v))| {
                 let [x, y] = self.ground_xy((u, v));
                 (u, v, soil.grid.sample(x, y) - self.sinkage[k])
@@ -543,7 +542,7 @@ impl Ctl {
     pub fn deepest_track_point(&self, soil: &SoilWorld) -> f64 {
         let com = self.config.chassis.com_height_m;
         (0..2)
-            .flat_map(|k| self.track_offsets(k).collect::<Vec<_>>())
+            .flat_map(|k| self.track_offsets(k))
             .map(|(u, v)| {
                 let p = self.to_world(DVec3::new(u, v, -com));
                 soil.grid.sample(p.x, p.y) - p.z
@@ -683,7 +682,7 @@ impl Ctl {
         if soil.has_compaction() {
             for k in 0..2 {
                 let p = self.loads[k] / (t.width_m * t.contact_length_m);
-                for o in self.track_offsets(k).collect::<Vec<_>>() {
+                for o in self.track_offsets(k) {
                     let [x, y] = self.ground_xy(o);
                     soil.load_cell(x, y, p, t.width_m);
                 }
@@ -781,9 +780,8 @@ impl Ctl {
     /// Track `k`'s contact: strength, drive limit, shear modulus and belt speed.
     fn track_soil(&self, soil: &SoilWorld, k: usize, belt: f64) -> TrackSoil {
         let t = &self.config.tracks;
-        let offsets: Vec<_> = self.track_offsets(k).collect();
         let (mut c, mut tan, mut kk, mut n) = (0.0, 0.0, 0.0, 0.0);
-        for o in offsets {
+        for o in self.track_offsets(k) {
             let [x, y] = self.ground_xy(o);
             if let Some((m, s)) = soil.soil_at(x, y) {
                 c += s.cohesion;
