@@ -12,6 +12,7 @@ first episode.
 from __future__ import annotations
 
 import argparse
+import pickle
 from collections.abc import Callable
 from pathlib import Path
 
@@ -39,10 +40,28 @@ def load_policy(spec: str, env: gym.Env, seed: int) -> Policy:
     for cls in (PPO, SAC):
         try:
             model = cls.load(path, device="cpu")
-            return lambda obs: model.predict(obs, deterministic=True)[0]
         except (KeyError, ValueError, TypeError):
             continue
+        normalize = observation_normalizer(path)
+        return lambda obs: model.predict(normalize(obs), deterministic=True)[0]
     raise SystemExit(f"policy: {spec} is neither a PPO nor a SAC model")
+
+
+def observation_normalizer(model_path: Path) -> Policy:
+    """The observation scaling a model was trained with; the identity if it had none.
+
+    Read from the VecNormalize statistics ``train.py`` saves beside the model
+    (``vecnormalize.pkl`` for ``model.zip``, ``best_vecnormalize.pkl`` for
+    ``best_model.zip``).
+    """
+    stem = "best_" if model_path.name.startswith("best_") else ""
+    stats = model_path.with_name(f"{stem}vecnormalize.pkl")
+    if not stats.exists():
+        return lambda obs: obs
+    with stats.open("rb") as f:
+        normalizer = pickle.load(f)  # noqa: S301 (a file train.py wrote)
+    normalizer.training = False
+    return normalizer.normalize_obs
 
 
 def evaluate(

@@ -21,7 +21,7 @@ from typing import Any
 import gymnasium as gym
 import yaml
 from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import soildoze
@@ -29,6 +29,9 @@ from soildoze.sb3 import NativeVecEnv
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 HERE = Path(__file__).resolve().parent
+#: VecNormalize statistics saved beside ``best_model.zip`` and ``model.zip``.
+BEST_STATS = "best_vecnormalize.pkl"
+FINAL_STATS = "vecnormalize.pkl"
 
 
 def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
@@ -38,15 +41,41 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     if env_id not in table:
         raise SystemExit(f"{path}: no entry for env id {env_id!r}; expected one of {sorted(table)}")
     params = dict(table[env_id])
-    if "policy_kwargs" in params and isinstance(params["policy_kwargs"], str):
-        # "dict(net_arch=[...])" as rl-zoo writes it, parsed without eval.
-        call = ast.parse(params["policy_kwargs"], mode="eval").body
-        if not (isinstance(call, ast.Call) and getattr(call.func, "id", "") == "dict"):
-            raise SystemExit(
-                f"{path}: policy_kwargs: expected dict(...), got {params['policy_kwargs']}"
-            )
-        params["policy_kwargs"] = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
+    for key in ("policy_kwargs", "normalize"):
+        if isinstance(params.get(key), str):
+            # "dict(net_arch=[...])" as rl-zoo writes it, parsed without eval.
+            call = ast.parse(params[key], mode="eval").body
+            if not (isinstance(call, ast.Call) and getattr(call.func, "id", "") == "dict"):
+                raise SystemExit(f"{path}: {env_id}.{key}: expected dict(...), got {params[key]}")
+            params[key] = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
     return params
+
+
+def normalize_options(value: Any) -> dict[str, bool]:
+    """rl-zoo's ``normalize`` entry: ``true``, or a mapping of VecNormalize's switches."""
+    if value is False or value is None:
+        return {}
+    if value is True:
+        return {"norm_obs": True, "norm_reward": True}
+    if isinstance(value, dict) and set(value) <= {"norm_obs", "norm_reward"}:
+        return {"norm_obs": True, "norm_reward": True, **{k: bool(v) for k, v in value.items()}}
+    raise SystemExit(
+        f"normalize: expected true, false or a mapping of norm_obs/norm_reward, got {value!r}"
+    )
+
+
+class SaveNormalizer(BaseCallback):
+    """Saves the training env's VecNormalize statistics beside each new best model."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+
+    def _on_step(self) -> bool:
+        normalizer = self.model.get_vec_normalize_env()
+        if normalizer is not None:
+            normalizer.save(str(self.path))
+        return True
 
 
 def next_run_dir(log_dir: Path, algo: str, env_id: str) -> Path:
@@ -94,9 +123,7 @@ def main(argv: list[str] | None = None) -> Path:
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
     env_kwargs = dict(params.pop("env_kwargs", None) or {})
-    # The progress reward is a few thousandths per step: scale it by its running return
-    # (rl-zoo's `normalize`); observations are already in metres within +-2.
-    normalize_reward = bool(params.pop("normalize_reward", False))
+    normalize = normalize_options(params.pop("normalize", False))
     run = next_run_dir(args.log_dir, args.algo, args.env)
     frozen = {
         "env": args.env,
@@ -113,12 +140,17 @@ def main(argv: list[str] | None = None) -> Path:
     }
     (run / "config.yml").write_text(yaml.safe_dump(json.loads(json.dumps(frozen, default=str))))
     env = make_vec(args.env, n_envs, args.seed, **env_kwargs)
-    if normalize_reward:
-        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=params.get("gamma", 0.99))
     eval_env = make_vec(args.env, 1, args.seed + 10_000, **env_kwargs)
-    if normalize_reward:
-        # EvalCallback syncs statistics between like-wrapped envs; it reports raw returns.
-        eval_env = VecNormalize(eval_env, norm_obs=False, norm_reward=False, training=False)
+    if normalize:
+        env = VecNormalize(env, gamma=params.get("gamma", 0.99), **normalize)
+        # EvalCallback copies the running statistics into a like-wrapped env before each
+        # evaluation; it reports raw returns.
+        eval_env = VecNormalize(
+            eval_env,
+            norm_reward=False,
+            training=False,
+            **{k: v for k, v in normalize.items() if k != "norm_reward"},
+        )
     model = ALGOS[args.algo](
         policy,
         env,
@@ -137,6 +169,7 @@ def main(argv: list[str] | None = None) -> Path:
             log_path=str(run),
             best_model_save_path=str(run),
             deterministic=True,
+            callback_on_new_best=SaveNormalizer(run / BEST_STATS) if normalize else None,
         ),
         CheckpointCallback(save_freq=max(5 * per_call, 1), save_path=str(run / "checkpoints")),
     ]
@@ -144,6 +177,8 @@ def main(argv: list[str] | None = None) -> Path:
     model.learn(args.timesteps, callback=callbacks, progress_bar=not args.no_progress)
     wall = time.perf_counter() - start
     model.save(run / "model")
+    if normalize:
+        env.save(str(run / FINAL_STATS))
     (run / "wall_time_s.txt").write_text(f"{wall:.1f}\n")
     print(f"trained {args.timesteps} steps in {wall:.0f} s: {run}")
     return run

@@ -2,7 +2,7 @@
 SoilDoze-v0:
   n_envs: 8
   policy: MlpPolicy
-  normalize_reward: true
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -16,7 +16,7 @@ SoilDoze-v0:
 SoilDozeCTL-v0:
   n_envs: 8
   policy: MlpPolicy
-  normalize_reward: true
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -29,7 +29,7 @@ SoilDozeCTL-v0:
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy
-  normalize_reward: true
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
   batch_size: 128
   n_epochs: 10
