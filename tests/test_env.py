@@ -82,7 +82,7 @@ def test_overrides_and_bad_kwargs() -> None:
     env = gym.make("SoilDoze-v0", soil="sand", cell_size_m=0.2)
     _, info = env.reset(seed=0)
     assert info["soil_material"].lower() == "sand"
-    assert env.unwrapped.sim.heights.shape == (20, 100)
+    assert env.unwrapped.sim.heights.shape == (20, 115)  # 4 m by 23 m at 0.2 m
     with pytest.raises(soildoze.SceneError, match="cell_size_m"):
         gym.make("SoilDoze-v0", cell_size_m=-1.0)
     with pytest.raises(ValueError, match="render_mode"):

@@ -121,11 +121,11 @@ def _files(folder):
 
 
 @pytest.mark.parametrize("policy", ["scripted", "random"])
-def test_soildoze_v0_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, policy):
+def test_machine_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, policy):
     kw = dict(policy=policy, duration_s=2.0, progress=False)
-    m = dataset.collect("soildoze_v0", 2, tmp_path / "a", seed=3, **kw)
-    dataset.collect("soildoze_v0", 2, tmp_path / "b", seed=3, **kw)
-    dataset.collect("soildoze_v0", 2, tmp_path / "c", seed=4, **kw)
+    m = dataset.collect("soildoze_blade_v0", 2, tmp_path / "a", seed=3, **kw)
+    dataset.collect("soildoze_blade_v0", 2, tmp_path / "b", seed=3, **kw)
+    dataset.collect("soildoze_blade_v0", 2, tmp_path / "c", seed=4, **kw)
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
     assert _files(tmp_path / "a") != _files(tmp_path / "c")
     manifest, tables = dataset.load(tmp_path / "a")
@@ -149,7 +149,7 @@ def test_soildoze_v0_dataset_round_trips_and_is_deterministic_by_seed(tmp_path, 
 
 
 def test_the_track_loaders_dataset_records_its_tracks(tmp_path):
-    dataset.collect("soildoze_ctl_v0", 1, tmp_path, seed=0, policy="scripted", duration_s=2.0,
+    dataset.collect("soildoze_v0", 1, tmp_path, seed=0, policy="scripted", duration_s=2.0,
                     progress=False)
     _, (t,) = dataset.load(tmp_path)
     for k in ("track_slip_left", "track_slip_right", "track_load", "chassis_pitch", "arm_lift"):

@@ -1,7 +1,7 @@
 """Write the README's frames: ``python training/frame.py docs/soildoze_v0.png [ENV_ID]``.
 
 The scripted baseline grades seed 0 for 150 steps (half the lane) on ``ENV_ID``
-(``SoilDoze-v0`` by default, or ``SoilDozeCTL-v0``); the frame shows the terrain shaded
+(``SoilDoze-v0`` by default); the frame shows the terrain shaded
 and coloured by cut (red) and fill (blue) against the target, the machine and the blade.
 """
 

@@ -9,11 +9,12 @@ The soil mechanics are importable directly:
 >>> sand = soildoze.SoilMaterial.preset("sand")
 >>> sand.properties(0.5)["unit_weight"]  # N/m^3 at 50 % relative density  # doctest: +SKIP
 
-Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (heightfield
-soil with a surcharge pile, the blade on a point-mass carrier), ``SoilDozeCTL-v0`` (the
-same lane with the compact track loader carrying the blade: tracks, slip, sinkage, the
-blade following the chassis over the ground) and ``SoilDozeParticles-v0`` (the disturbed
-soil as particles): ``gymnasium.make("SoilDoze-v0")``.
+Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (a compact
+track loader grading heightfield soil: tracks with slip and sinkage, the blade on its arms
+following the chassis over the ground, the carved soil a surcharge pile),
+``SoilDozeParticles-v0`` (the same with the disturbed soil as particles: fidelity) and
+``SoilDozeBlade-v0`` (the blade on a point-mass carrier, no tracks: speed):
+``gymnasium.make("SoilDoze-v0")``.
 """
 
 import gymnasium as _gym
@@ -42,8 +43,8 @@ from soildoze.vector import SoilDozeVectorEnv
 #: at the commanded speed (16 m at 0.8 m/s, 15 steps/s: 300).
 ENV_IDS = {
     "SoilDoze-v0": "soildoze_v0",
-    "SoilDozeCTL-v0": "soildoze_ctl_v0",
     "SoilDozeParticles-v0": "soildoze_particles_v0",
+    "SoilDozeBlade-v0": "soildoze_blade_v0",
 }
 
 for _id, _scene in ENV_IDS.items():

@@ -28,8 +28,8 @@ rig's velocity smoothing), ``true_void_ratio``, ``true_relative_density``, ``tru
 ``true_singular``, ``true_pile_solid_m3``.
 
 Scenes are sources (:class:`EpisodeSource`): the blade rig's is :class:`BladeRigSource`
-(the columns above); ``--scene soildoze_v0`` (or ``soildoze_ctl_v0``, the compact track
-loader's lane) is :class:`MachineSource`, the grading env under ``--policy
+(the columns above); ``--scene soildoze_v0`` (the compact track loader's lane; or
+``soildoze_blade_v0``, the blade on a point-mass carrier) is :class:`MachineSource`, the grading env under ``--policy
 random|scripted|PATH`` (an SB3 model), one row per env step, with the columns its
 docstring lists (the truth read per blade slice from the core).
 """
@@ -622,14 +622,14 @@ SOURCES: dict[str, Callable[..., EpisodeSource]] = {
     "blade_fee": lambda **kw: BladeRigSource("blade_fee", **kw),
     "blade_default": lambda **kw: BladeRigSource("blade_default", **kw),
     "soildoze_v0": lambda **kw: MachineSource("soildoze_v0", **kw),
-    "soildoze_ctl_v0": lambda **kw: MachineSource("soildoze_ctl_v0", **kw),
+    "soildoze_blade_v0": lambda **kw: MachineSource("soildoze_blade_v0", **kw),
 }
 #: Policies by scene (a machine scene also takes the path of an SB3 model).
 POLICIES: dict[str, tuple[str, ...]] = {
     "blade_fee": tuple(RIG_POLICIES),
     "blade_default": tuple(RIG_POLICIES),
     "soildoze_v0": ("random", "scripted"),
-    "soildoze_ctl_v0": ("random", "scripted"),
+    "soildoze_blade_v0": ("random", "scripted"),
 }
 
 
@@ -856,7 +856,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--policy", default="random",
-                    help="random (default) or, for soildoze_v0, scripted or an SB3 model path")
+                    help="random (default) or, for a grading scene, scripted or an SB3 model path")
     ap.add_argument("--duration", type=float, default=6.0, help="simulated s per episode")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)

@@ -18,20 +18,21 @@ _ENV_KWARGS = ("scene", "soil", "render_mode", "render_width", "render_height")
 class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Grade a lane of procedurally generated, deformable ground to a level target.
 
-    A 2 m dozer blade is carried along a lane of mounds, ruts and noise (all drawn from
-    the seed) at a commanded speed by a 4-tonne machine whose drawbar pull the soil's
-    cutting resistance can exceed (it slows and stalls). The agent raises, lowers and
-    pitches the blade so that the lane ends at the target grade. The soil is a layered
-    heightfield cut by the Fundamental Equation of Earthmoving, the carved soil a
-    surcharge pile (or particles, in ``SoilDozeParticles-v0``).
+    The 4-tonne compact track loader of ``envs/vehicles/ctl.toml`` drives its 2.13 m
+    dozer blade along a lane of mounds, ruts and noise (all drawn from the seed): its
+    tracks run at the commanded belt speed with Janosi-Hanamoto slip and Bekker sinkage
+    and stall in a cut their traction cannot push, and the blade hangs on the loader
+    arms, following the chassis over the ground. The agent raises, lowers and pitches the
+    blade so that the lane ends at the target grade. The lift command is grade hold, as on
+    a dozer's machine-control system: it moves a target elevation for the edge, which the
+    arms servo the edge onto at up to their full rate whatever the chassis does. The soil
+    is a layered heightfield cut by the Fundamental Equation of Earthmoving, the carved
+    soil a surcharge pile (or particles, in ``SoilDozeParticles-v0``).
 
-    In ``SoilDozeCTL-v0`` the compact track loader of ``envs/vehicles/ctl.toml`` carries
-    its 2.13 m blade instead: its tracks drive at the commanded belt speed with
-    Janosi-Hanamoto slip and Bekker sinkage and stall in a cut their traction cannot push,
-    and the blade hangs on the loader arms; it starts at rest. Its lift command is grade
-    hold, as on a dozer's machine-control system: it moves a target elevation for the
-    edge, which the arms servo the edge onto at up to their full rate whatever the chassis
-    does over the ground. ``vehicle=False`` takes the machine out of a scene.
+    In ``SoilDozeBlade-v0`` (or with ``vehicle=False``) a 2 m blade is carried instead by
+    a point mass at the commanded speed, slowed and stalled only when the soil's
+    resistance passes its drawbar pull, and the lift command moves the edge directly:
+    the same task, faster to step (README, "Speed").
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: the blade's lift rate (positive raises; 1 is

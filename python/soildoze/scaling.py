@@ -2,7 +2,7 @@
 
 Each case grows one quantity, everything else at the scene's value, and times a step:
 
-* ``blade width`` (``blade.width_m`` of ``SoilDoze-v0``): the blade cuts, and the lane
+* ``blade width`` (``blade.width_m`` of ``SoilDozeBlade-v0``): the blade cuts, and the lane
   holds, more cells; the cost should grow with it;
 * ``lane length`` (``task.lane_end_x_m``, the grid lengthened with the lane): the blade
   touches the same cells per step, so the cost of a step should not grow;
@@ -33,7 +33,8 @@ import numpy as np
 import soildoze
 from soildoze import fidelity
 
-ENV_SCENE = "soildoze_v0"
+#: The point-mass carrier's lane: its blade width is the scene's (the CTL's is its vehicle's).
+ENV_SCENE = "soildoze_blade_v0"
 
 
 @dataclass
@@ -90,7 +91,7 @@ def env_settings(quick: bool) -> list[tuple[str, float, str, float, dict[str, An
 
 
 def env_cases(quick: bool) -> list[Point]:
-    """Blade width, lane length and grid extent of ``SoilDoze-v0``.
+    """Blade width, lane length and grid extent of ``SoilDozeBlade-v0``.
 
     Every case's env is built first, then the cases are timed in turn, ``repeats`` rounds
     (the fastest round counts), so a spell of load on the shared machine falls on all of
@@ -100,7 +101,7 @@ def env_cases(quick: bool) -> list[Point]:
     # same ground.
     steps, repeats = (40, 1) if quick else (150, 10)
     settings = env_settings(quick)
-    envs = [gym.make("SoilDoze-v0", **make) for *_, make in settings]
+    envs = [gym.make("SoilDozeBlade-v0", **make) for *_, make in settings]
     time_env(envs[0], steps)  # warm up (the first steps of a process are slower)
     best = [math.inf] * len(envs)
     for _ in range(repeats):
@@ -199,7 +200,7 @@ def plot(points: list[Point], path: pathlib.Path) -> None:
         x = [p.size / x0 for p in group]
         y = [p.us_per_step / y0 for p in group]
         top = max(top, *x)
-        where = "blade_particles rig" if case == "particles" else "SoilDoze-v0"
+        where = "blade_particles rig" if case == "particles" else "SoilDozeBlade-v0"
         ax.plot(x, y, marker="o", label=f"{case} ({where})")
     ref = np.geomspace(1.0, top, 20)
     ax.plot(ref, ref, "k:", lw=1, label="proportional")

@@ -12,8 +12,8 @@ SoilDoze-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
-# The compact track loader's lane: SoilDoze-v0's settings (README, "Training").
-SoilDozeCTL-v0:
+# The point-mass carrier's lane: SoilDoze-v0's settings.
+SoilDozeBlade-v0:
   n_envs: 8
   policy: MlpPolicy
   normalize: "dict(norm_obs=False, norm_reward=True)"

@@ -12,10 +12,10 @@ fn scripted(obs: &[f64]) -> [f64; 2] {
     [(-obs[p + 1] / 0.1).clamp(-1.0, 1.0), (-obs[p + 2] / 0.2).clamp(-1.0, 1.0)]
 }
 
-/// SoilDozeCTL-v0's scene (the compact track loader), or SoilDoze-v0's (the point-mass
+/// SoilDoze-v0's scene (the compact track loader), or SoilDozeBlade-v0's (the point-mass
 /// carrier).
 fn load(machine: bool) -> Scene {
-    Scene::load(if machine { "soildoze_ctl_v0" } else { "soildoze_v0" }, &[]).unwrap()
+    Scene::load(if machine { "soildoze_v0" } else { "soildoze_blade_v0" }, &[]).unwrap()
 }
 
 /// Runs an episode (at most 600 steps) and returns (return, final RMS error, steps).
@@ -68,6 +68,6 @@ fn the_machine_carries_the_blade_along_the_lane() {
     assert!(point.machine().is_none());
     // `vehicle = false` takes the machine out of a scene that has one.
     let off = [("vehicle".to_string(), OverrideValue::Bool(false))];
-    let bare = GradingTask::new(&Scene::load("soildoze_ctl_v0", &off).unwrap(), 0, None).unwrap();
+    let bare = GradingTask::new(&Scene::load("soildoze_v0", &off).unwrap(), 0, None).unwrap();
     assert!(bare.machine().is_none());
 }
