@@ -48,7 +48,34 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
             if not (isinstance(call, ast.Call) and getattr(call.func, "id", "") == "dict"):
                 raise SystemExit(f"{path}: {env_id}.{key}: expected dict(...), got {params[key]}")
             params[key] = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(params.get(key), str):
+            params[key] = LinearSchedule(params[key], f"{path}: {env_id}.{key}")
     return params
+
+
+class LinearSchedule:
+    """rl-zoo's ``lin_<value>``: the value falling linearly to 0 over the run.
+
+    SB3 calls it with the progress remaining, 1 at the start and 0 at the end; it prints
+    as it was written, so the frozen config shows it.
+    """
+
+    def __init__(self, text: str, where: str) -> None:
+        try:
+            if not text.startswith("lin_"):
+                raise ValueError
+            self.start = float(text[len("lin_") :])
+        except ValueError:
+            raise SystemExit(f"{where}: expected a number or lin_<number>, got {text!r}") from None
+        self.text = text
+
+    def __call__(self, remaining: float) -> float:
+        """The value at ``remaining`` (1 to 0) of the run."""
+        return remaining * self.start
+
+    def __str__(self) -> str:
+        return self.text
 
 
 def normalize_options(value: Any) -> dict[str, bool]:

@@ -29,9 +29,9 @@ rig's velocity smoothing), ``true_void_ratio``, ``true_relative_density``, ``tru
 
 Scenes are sources (:class:`EpisodeSource`): the blade rig's is :class:`BladeRigSource`
 (the columns above); ``--scene soildoze_v0`` (the compact track loader's lane; or
-``soildoze_blade_v0``, the blade on a point-mass carrier) is :class:`MachineSource`, the grading env under ``--policy
-random|scripted|PATH`` (an SB3 model), one row per env step, with the columns its
-docstring lists (the truth read per blade slice from the core).
+``soildoze_blade_v0``, the blade on a point-mass carrier) is :class:`MachineSource`, the
+grading env under ``--policy random|scripted|PATH`` (an SB3 model), one row per env step,
+with the columns its docstring lists (the truth read per blade slice from the core).
 """
 
 from __future__ import annotations

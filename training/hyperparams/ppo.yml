@@ -1,8 +1,11 @@
 # PPO hyperparameters per env id (rl-zoo style). A missing id is an error.
+# Observations and reward scaled by their running statistics; a small initial action
+# noise (std 0.08), as a random walk of the grade-hold target digs trenches (README,
+# "Training").
 SoilDoze-v0:
   n_envs: 8
   policy: MlpPolicy
-  normalize: "dict(norm_obs=False, norm_reward=True)"
+  normalize: true
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -11,8 +14,9 @@ SoilDoze-v0:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
-# The point-mass carrier's lane: SoilDoze-v0's settings.
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.5)"
+# The point-mass carrier's lane: reward scaling only, initial action noise std 0.22 (the
+# settings of its figures in README, "Training").
 SoilDozeBlade-v0:
   n_envs: 8
   policy: MlpPolicy
@@ -26,10 +30,11 @@ SoilDozeBlade-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+# The loader with particles: SoilDoze-v0's settings, fewer envs (untuned).
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy
-  normalize: "dict(norm_obs=False, norm_reward=True)"
+  normalize: true
   n_steps: 256
   batch_size: 128
   n_epochs: 10
@@ -38,4 +43,4 @@ SoilDozeParticles-v0:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.5)"
