@@ -11,10 +11,13 @@
 //! are hydraulic-like (no teleporting) and stall in a cut they cannot push. The blade's
 //! soil physics are the full [`SoilWorld`] of the scene.
 
+use std::ops::Range;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SimError, SimResult};
 use crate::scene::Scene;
+use crate::terrain::grid::sum_map;
 use crate::tool::blade::BladePose;
 use crate::vehicle::{Ctl, CtlCommand, CtlConfig};
 use crate::world::{Ledger, SoilWorld};
@@ -128,8 +131,10 @@ pub struct GradingTask {
     pub world: SoilWorld,
     /// The task's configuration.
     pub config: TaskConfig,
-    /// Cells of the lane (indices into the grid).
-    lane: Vec<usize>,
+    /// Cells of the lane: per grid row, a run of indices into the grid.
+    lane: Vec<Range<usize>>,
+    /// Cells in the lane.
+    lane_cells: usize,
     edge: [f64; 3],
     pitch: f64,
     speed: f64,
@@ -169,14 +174,19 @@ impl GradingTask {
         };
         let g = &world.grid;
         let half = 0.5 * world.blade.width;
-        let lane: Vec<usize> = (0..g.ny())
-            .flat_map(|iy| (0..g.nx()).map(move |ix| (ix, iy)))
-            .filter(|&(ix, iy)| {
-                let [x, y] = g.cell_center(ix, iy);
-                x >= config.lane_start_x_m && x <= config.lane_end_x_m && y.abs() <= half
+        // Per grid row, the run of cells whose centres lie in the lane (x grows with ix).
+        let lane: Vec<Range<usize>> = (0..g.ny())
+            .filter_map(|iy| {
+                let inside = |ix: &usize| {
+                    let [x, y] = g.cell_center(*ix, iy);
+                    x >= config.lane_start_x_m && x <= config.lane_end_x_m && y.abs() <= half
+                };
+                let first = (0..g.nx()).find(inside)?;
+                let end = (first..g.nx()).find(|ix| !inside(ix)).unwrap_or(g.nx());
+                Some(g.index(first, iy)..g.index(first, iy) + (end - first))
             })
-            .map(|(ix, iy)| g.index(ix, iy))
             .collect();
+        let lane_cells = lane.iter().map(ExactSizeIterator::len).sum();
         if lane.is_empty() {
             return Err(SimError::Scene {
                 source_name: scene.name.clone(),
@@ -209,6 +219,7 @@ impl GradingTask {
             world,
             config,
             lane,
+            lane_cells,
             machine,
             hold_z: z0,
         };
@@ -280,11 +291,12 @@ impl GradingTask {
     /// height error (m), in one pass over the lane.
     pub fn grade_errors(&self) -> (f64, f64) {
         let t = self.config.target_height_m;
-        let (abs, sq) = self.lane.iter().fold((0.0, 0.0), |(a, q), &i| {
-            let e = self.world.grid.height(i) - t;
-            (a + e.abs(), q + e * e)
+        let surface = self.world.grid.surface();
+        let (abs, sq) = self.lane.iter().fold((0.0, 0.0), |(a, q), row| {
+            let h = &surface[row.clone()];
+            (a + sum_map(h, |z| (z - t).abs()), q + sum_map(h, |z| (z - t) * (z - t)))
         });
-        (abs * self.world.grid.cell_area(), (sq / self.lane.len() as f64).sqrt())
+        (abs * self.world.grid.cell_area(), (sq / self.lane_cells as f64).sqrt())
     }
 
     /// The soil ledger.

@@ -71,3 +71,32 @@ fn the_machine_carries_the_blade_along_the_lane() {
     let bare = GradingTask::new(&Scene::load("soildoze_v0", &off).unwrap(), 0, None).unwrap();
     assert!(bare.machine().is_none());
 }
+
+#[test]
+fn grade_errors_are_the_sums_over_every_lane_cell() {
+    for machine in [true, false] {
+        let mut task = GradingTask::new(&load(machine), 4, None).unwrap();
+        for _ in 0..120 {
+            task.step([-0.5, 0.1]); // dig in, so the lane holds a cut and a pile's spill
+        }
+        let (volume, rms) = task.grade_errors();
+        // The lane by its definition, cell by cell: centres within the lane and the blade.
+        let g = &task.world.grid;
+        let c = &task.config;
+        let half = 0.5 * task.world.blade.width;
+        let (mut abs, mut sq, mut n) = (0.0, 0.0, 0usize);
+        for iy in 0..g.ny() {
+            for ix in 0..g.nx() {
+                let [x, y] = g.cell_center(ix, iy);
+                if x >= c.lane_start_x_m && x <= c.lane_end_x_m && y.abs() <= half {
+                    let e = g.height(g.index(ix, iy)) - c.target_height_m;
+                    (abs, sq, n) = (abs + e.abs(), sq + e * e, n + 1);
+                }
+            }
+        }
+        let (v0, r0) = (abs * g.cell_area(), (sq / n as f64).sqrt());
+        assert!(n > 1000 && v0 > 0.1, "machine {machine}: {n} cells, {v0} m^3");
+        assert!((volume - v0).abs() <= 1e-12 * v0, "machine {machine}: {volume} vs {v0}");
+        assert!((rms - r0).abs() <= 1e-12 * r0, "machine {machine}: {rms} vs {r0}");
+    }
+}

@@ -283,10 +283,8 @@ impl Grid {
 
     /// Total solid volume in the grid, m^3 (the grid's share of the soil ledger).
     pub fn solid_volume(&self) -> f64 {
-        let area = self.cell_area();
-        // Sum per column first (kept in `solid`), then over columns: a fixed order, so the
-        // same state gives the same bits.
-        self.solid.iter().sum::<f64>() * area
+        // Sum per column first (kept in `solid`), then over columns.
+        sum_map(&self.solid, |v| v) * self.cell_area()
     }
 
     /// The top layer of cell `i`, if the column is not empty.
@@ -326,6 +324,24 @@ impl Grid {
     }
 }
 
+/// `sum f(v)` over `values` in eight interleaved partial sums, combined in a fixed order,
+/// so the same values always give the same bits. A single running sum makes each addition
+/// wait for the one before (that latency was the whole cost of the ledger's and the grade
+/// error's passes over the grid every env step); eight independent ones overlap and
+/// vectorise.
+pub fn sum_map(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0.0; 8];
+    let chunks = values.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(v);
+        }
+    }
+    let head = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    rest.iter().fold(head, |t, &v| t + f(v))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -362,12 +378,22 @@ mod tests {
     }
 
     #[test]
+    fn sum_map_equals_a_plain_sum_to_round_off_at_every_length() {
+        let v: Vec<f64> = (0..1003).map(|i| ((i * 7919) % 1000) as f64 * 1e-3 - 0.3).collect();
+        for n in [0, 1, 7, 8, 9, 64, 1003] {
+            let plain: f64 = v[..n].iter().map(|x| x * x).sum();
+            let fast = sum_map(&v[..n], |x| x * x);
+            assert!((fast - plain).abs() <= 1e-12 * plain.abs().max(1.0), "{n}: {fast} {plain}");
+        }
+    }
+
+    #[test]
     fn kept_solid_volume_equals_the_layers_sum_bit_for_bit() {
         let fresh = |g: &Grid| {
-            (0..g.nx() * g.ny())
+            let columns: Vec<f64> = (0..g.nx() * g.ny())
                 .map(|i| g.column(i).iter().map(Layer::solid_thickness).sum::<f64>())
-                .sum::<f64>()
-                * g.cell_area()
+                .collect();
+            sum_map(&columns, |v| v) * g.cell_area()
         };
         let mut g = two_layer_grid();
         assert_eq!(g.solid_volume(), fresh(&g));
