@@ -54,21 +54,8 @@ def test_train_then_evaluate_a_few_hundred_steps(tmp_path: Path) -> None:
         cwd=tmp_path,
     ).stdout
     assert "| mean |" in out and (run / "episode.gif").stat().st_size > 10_000
-    # SoilDoze-v0's entry normalises observations: the statistics of the final and of the
-    # best model (saved at different steps) are picked by the model's name, and a model
-    # without them sees raw observations.
-    sys.path.insert(0, str(TRAINING))
-    from evaluate import observation_normalizer  # noqa: PLC0415 (a script's module)
-
-    obs = np.linspace(-0.3, 0.3, 138).astype(np.float32)
-    final = observation_normalizer(run / "model.zip")(obs)
-    best = observation_normalizer(run / "best_model.zip")(obs)
-    assert np.all(np.isfinite(final)) and not np.allclose(final, obs)
-    assert not np.allclose(final, best)
-    bare = tmp_path / "bare" / "model.zip"
-    bare.parent.mkdir()
-    bare.write_bytes((run / "model.zip").read_bytes())
-    assert observation_normalizer(bare)(obs) is obs
+    # Its entry scales the reward: the statistics are saved beside both models.
+    assert (run / "vecnormalize.pkl").exists() and (run / "best_vecnormalize.pkl").exists()
     # A second run gets the next number; a missing hyperparameter entry is an error.
     missing = subprocess.run(
         [
@@ -110,3 +97,30 @@ def test_rl_zoo_entries_parse_and_bad_ones_name_the_field() -> None:
         for env_id in yaml.safe_load((TRAINING / "hyperparams" / f"{algo}.yml").read_text()):
             params = train.load_hyperparams(algo, env_id)
             assert params["policy_kwargs"]["net_arch"], (algo, env_id)
+
+
+def test_evaluate_scales_observations_as_the_model_was_trained(tmp_path: Path) -> None:
+    import gymnasium as gym  # noqa: PLC0415
+    from stable_baselines3.common.vec_env import VecNormalize  # noqa: PLC0415
+
+    from soildoze.sb3 import NativeVecEnv  # noqa: PLC0415
+
+    sys.path.insert(0, str(TRAINING))
+    from evaluate import observation_normalizer  # noqa: PLC0415 (a script's module)
+
+    venv = gym.make_vec("SoilDoze-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    env = VecNormalize(NativeVecEnv(venv, seed=0), norm_obs=True, norm_reward=True)
+    env.reset()
+    rng = np.random.default_rng(0)
+    for k in range(60):
+        env.step(rng.uniform(-1, 1, (2, 2)).astype(np.float32))
+        if k == 20:
+            env.save(str(tmp_path / "best_vecnormalize.pkl"))  # as at a new best model
+    env.save(str(tmp_path / "vecnormalize.pkl"))  # as at the end
+    obs = np.linspace(-0.3, 0.3, 138).astype(np.float32)
+    final = observation_normalizer(tmp_path / "model.zip")(obs)
+    best = observation_normalizer(tmp_path / "best_model.zip")(obs)
+    np.testing.assert_allclose(final, env.normalize_obs(obs))
+    assert not np.allclose(final, obs) and not np.allclose(final, best)
+    (tmp_path / "bare").mkdir()
+    assert observation_normalizer(tmp_path / "bare" / "model.zip")(obs) is obs

@@ -161,6 +161,7 @@ def main(argv: list[str] | None = None) -> Path:
         "device": args.device,
         "policy": policy,
         "env_kwargs": env_kwargs,
+        "normalize": normalize,
         "hyperparams": params,
         "argv": sys.argv if argv is None else argv,
         "soildoze": soildoze.__version__,

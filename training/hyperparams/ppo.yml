@@ -1,11 +1,12 @@
 # PPO hyperparameters per env id (rl-zoo style). A missing id is an error.
-# Observations and reward scaled by their running statistics; a small initial action
-# noise (std 0.08), as a random walk of the grade-hold target digs trenches (README,
+# SoilDoze-v0: the reward scaled by its running return (the progress reward is a few
+# thousandths per step); a small initial action noise (std 0.08), as a random walk of the
+# grade-hold target digs trenches. Scaling the observations too made it worse (README,
 # "Training").
 SoilDoze-v0:
   n_envs: 8
   policy: MlpPolicy
-  normalize: true
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
   batch_size: 256
   n_epochs: 10
@@ -34,7 +35,7 @@ SoilDozeBlade-v0:
 SoilDozeParticles-v0:
   n_envs: 2
   policy: MlpPolicy
-  normalize: true
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
   batch_size: 128
   n_epochs: 10
