@@ -69,3 +69,26 @@ def test_scripted_baseline_beats_random_on_every_seed() -> None:
 
     for seed in range(3):
         assert episode(seed, True) > episode(seed, False) + 0.2
+
+
+def test_reset_some_resets_in_parallel_as_one_by_one_and_refuses_bad_indices() -> None:
+    a = soildoze.SimBatch("soildoze_v0", 4, 2, None, 0)
+    b = soildoze.SimBatch("soildoze_v0", 4, 1, None, 0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (20, 4, 2))
+    for batch in (a, b):  # the same state in both, 2 workers and 1
+        batch.reset([10, 11, 12, 13])
+        for act in actions:
+            batch.step(act)
+    a.reset_some([3, 1], [77, 78])
+    b.reset_one(3, 77)
+    b.reset_one(1, 78)
+    np.testing.assert_array_equal(a.observations(), b.observations())
+    before = a.observations()
+    bad = (([0, 0], [1, 2], "indices"), ([4], [1], "indices"), ([0], [], "seeds"))
+    for indices, seeds, what in bad:
+        with pytest.raises(soildoze.InvalidArgument, match=what):
+            a.reset_some(indices, seeds)
+        np.testing.assert_array_equal(a.observations(), before)  # nothing was reset
+    step = a.step(np.zeros((4, 2)))
+    other = b.step(np.zeros((4, 2)))
+    np.testing.assert_array_equal(step[0], other[0])

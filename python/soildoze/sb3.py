@@ -66,9 +66,10 @@ class NativeVecEnv(VecEnv):
         for i in ended:
             infos[i]["terminal_observation"] = obs[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            batch.reset_one(int(i), self.venv.episode_seed(int(i)))
             self._elapsed[i] = 0
         if len(ended):
+            seeds = [self.venv.episode_seed(int(i)) for i in ended]
+            batch.reset_some([int(i) for i in ended], seeds)
             obs = batch.observations()
         return obs, rewards.astype(np.float32), dones, infos
 

@@ -116,9 +116,9 @@ class SoilDozeVectorEnv(VectorEnv):
         # NEXT_STEP autoreset: sub-envs that ended last step start again now, their step
         # this time discarded (the core stepped them; the reset replaces that state).
         resetting = np.flatnonzero(self._needs_reset)
-        for i in resetting:
-            self._batch.reset_one(int(i), self.episode_seed(int(i)))
         if len(resetting):
+            seeds = [self.episode_seed(int(i)) for i in resetting]
+            self._batch.reset_some([int(i) for i in resetting], seeds)
             obs = self._batch.observations()
             rewards[resetting] = 0.0
             terminated[resetting] = False

@@ -67,6 +67,36 @@ impl TaskBatch {
         Ok(())
     }
 
+    /// Resets episode `indices[k]` with `seeds[k]` for every k, in parallel (an autoreset
+    /// of the episodes that ended, which would otherwise build their worlds one by one
+    /// while the workers wait). On an error nothing is reset.
+    pub fn reset_some(&mut self, indices: &[usize], seeds: &[u64]) -> SimResult<()> {
+        let n = self.tasks.len();
+        if seeds.len() != indices.len() {
+            return Err(SimError::invalid(
+                "seeds",
+                &format!("{} seeds, one per index", indices.len()),
+                seeds.len().to_string(),
+            ));
+        }
+        let mut seen = vec![false; n];
+        for &i in indices {
+            if i >= n || std::mem::replace(&mut seen[i], true) {
+                let expected = format!("distinct indices below {n}");
+                return Err(SimError::invalid("indices", &expected, format!("{indices:?}")));
+            }
+        }
+        let (scene, base) = (&self.scene, self.base_dir.as_deref());
+        let fresh = self.pool.install(|| {
+            seeds.par_iter().map(|&s| GradingTask::new(scene, s, base)).collect::<SimResult<Vec<_>>>()
+        })?;
+        for ((&i, &seed), task) in indices.iter().zip(seeds).zip(fresh) {
+            self.tasks[i] = task;
+            self.seeds[i] = seed;
+        }
+        Ok(())
+    }
+
     /// Resets every episode, `i` with `seeds[i]`, in parallel.
     pub fn reset_all(&mut self, seeds: &[u64]) -> SimResult<()> {
         if seeds.len() != self.tasks.len() {

@@ -347,6 +347,13 @@ impl PySimBatch {
         guarded(py, "reset_one", || batch.reset_one(index, seed))?.map_err(|e| errors::to_py(py, e))
     }
 
+    /// Resets episode `indices[k]` with terrain seed `seeds[k]`, in parallel (indices
+    /// distinct and below N; on an error nothing is reset).
+    fn reset_some(&mut self, py: Python<'_>, indices: Vec<usize>, seeds: Vec<u64>) -> PyResult<()> {
+        let batch = &mut self.batch;
+        guarded(py, "reset_some", || batch.reset_some(&indices, &seeds))?.map_err(|e| errors::to_py(py, e))
+    }
+
     /// Steps every episode under its row of `actions` (N, 2), in parallel. Returns
     /// (observations (N, L) float32, rewards (N,), terminated (N,), info: dict of arrays).
     #[allow(clippy::type_complexity)]
