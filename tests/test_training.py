@@ -87,11 +87,13 @@ def test_rl_zoo_entries_parse_and_bad_ones_name_the_field() -> None:
     assert str(lr) == "lin_3e-4"
     with pytest.raises(SystemExit, match=r"SoilDoze-v0.learning_rate: expected .* got 'cos_1'"):
         train.LinearSchedule("cos_1", "ppo.yml: SoilDoze-v0.learning_rate")
-    assert train.normalize_options(True) == {"norm_obs": True, "norm_reward": True}
-    assert train.normalize_options({"norm_obs": False}) == {"norm_obs": False, "norm_reward": True}
-    assert train.normalize_options(False) == {}
-    with pytest.raises(SystemExit, match="normalize: expected .* got {'clip': 5}"):
-        train.normalize_options({"clip": 5})
+    where = "ppo.yml: SoilDoze-v0.normalize"
+    assert train.normalize_options(True, where) == {"norm_obs": True, "norm_reward": True}
+    mixed = train.normalize_options({"norm_obs": False}, where)
+    assert mixed == {"norm_obs": False, "norm_reward": True}
+    assert train.normalize_options(False, where) == {}
+    with pytest.raises(SystemExit, match="SoilDoze-v0.normalize: expected .* got {'clip': 5}"):
+        train.normalize_options({"clip": 5}, where)
     # Every entry of the shipped files parses.
     for algo in ("ppo", "sac"):
         for env_id in yaml.safe_load((TRAINING / "hyperparams" / f"{algo}.yml").read_text()):

@@ -51,6 +51,9 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     for key in ("learning_rate", "clip_range"):
         if isinstance(params.get(key), str):
             params[key] = LinearSchedule(params[key], f"{path}: {env_id}.{key}")
+    params["normalize"] = normalize_options(
+        params.get("normalize", False), f"{path}: {env_id}.normalize"
+    )
     return params
 
 
@@ -78,7 +81,7 @@ class LinearSchedule:
         return self.text
 
 
-def normalize_options(value: Any) -> dict[str, bool]:
+def normalize_options(value: Any, where: str) -> dict[str, bool]:
     """rl-zoo's ``normalize`` entry: ``true``, or a mapping of VecNormalize's switches."""
     if value is False or value is None:
         return {}
@@ -87,7 +90,7 @@ def normalize_options(value: Any) -> dict[str, bool]:
     if isinstance(value, dict) and set(value) <= {"norm_obs", "norm_reward"}:
         return {"norm_obs": True, "norm_reward": True, **{k: bool(v) for k, v in value.items()}}
     raise SystemExit(
-        f"normalize: expected true, false or a mapping of norm_obs/norm_reward, got {value!r}"
+        f"{where}: expected true, false or a mapping of norm_obs/norm_reward, got {value!r}"
     )
 
 
@@ -150,7 +153,7 @@ def main(argv: list[str] | None = None) -> Path:
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
     env_kwargs = dict(params.pop("env_kwargs", None) or {})
-    normalize = normalize_options(params.pop("normalize", False))
+    normalize = params.pop("normalize")
     run = next_run_dir(args.log_dir, args.algo, args.env)
     frozen = {
         "env": args.env,
