@@ -92,3 +92,11 @@ def test_reset_some_resets_in_parallel_as_one_by_one_and_refuses_bad_indices() -
     step = a.step(np.zeros((4, 2)))
     other = b.step(np.zeros((4, 2)))
     np.testing.assert_array_equal(step[0], other[0])
+
+
+def test_the_benchmark_splits_the_vector_step() -> None:
+    from soildoze import bench  # noqa: PLC0415
+
+    r = bench.vector_split("SoilDozeBlade-v0", num_envs=2, threads=1, seconds=0.2)
+    assert set(r) == {"full_us", "rust_us", "reset_ms", "episode_steps"}
+    assert all(np.isfinite(v) and v > 0 for v in r.values()), r

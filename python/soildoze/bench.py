@@ -4,7 +4,9 @@
 SoilDoze id and for ``Ant-v5`` and ``HalfCheetah-v5`` (when ``mujoco`` is installed: the
 ``bench`` extra), the steps per second of one env with random actions
 (``gymnasium.utils.performance.benchmark_step``), then the native vector env's
-throughput at 1 and 2 worker threads with N sub-envs.
+throughput at 1 and 2 worker threads with N sub-envs, and where its time goes: the Rust
+batch step alone against the whole vector step (autoresets and the Python side), the cost
+of one sub-env's reset and the episode length under random actions.
 """
 
 from __future__ import annotations
@@ -51,6 +53,47 @@ def vector_rate(env_id: str, num_envs: int, threads: int, seconds: float) -> flo
     return steps * num_envs / (time.perf_counter() - start)
 
 
+def vector_split(env_id: str, num_envs: int, threads: int, seconds: float) -> dict[str, float]:
+    """Where the vector env's time goes, with random actions.
+
+    Returns us per batch step in Rust alone and in ``SoilDozeVectorEnv.step`` (autoresets
+    and the Python side included), ms per reset of one sub-env, and env steps per episode.
+    """
+    venv = soildoze.SoilDozeVectorEnv(
+        soildoze.ENV_IDS[env_id], num_envs=num_envs, num_threads=threads
+    )
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (64, num_envs, 2)).astype(np.float32)
+    steps, ended, start = 0, 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _, _, term, trunc, _ = venv.step(actions[steps % 64])
+        ended += int(np.sum(term | trunc))
+        steps += 1
+    full = (time.perf_counter() - start) / steps
+    batch, raw = venv.batch, actions.astype(np.float64)
+    # Rust alone: fresh episodes (new terrain every round, as their costs differ), stepped
+    # no further than a lane, so no autoreset is needed.
+    rust_steps, rust_time = 0, 0.0
+    while rust_time < seconds:
+        batch.reset([rust_steps + i for i in range(num_envs)])
+        t0 = time.perf_counter()
+        for k in range(250):
+            batch.step(raw[k % 64])
+        rust_time += time.perf_counter() - t0
+        rust_steps += 250
+    resets, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds / 4:
+        batch.reset_some([0], [resets])
+        resets += 1
+    return {
+        "full_us": 1e6 * full,
+        "rust_us": 1e6 * rust_time / rust_steps,
+        "reset_ms": 1e3 * (time.perf_counter() - t0) / resets,
+        "episode_steps": steps * num_envs / max(ended, 1),
+    }
+
+
 def main(argv: list[str] | None = None) -> None:
     """Runs the benchmark and prints the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -69,6 +112,22 @@ def main(argv: list[str] | None = None) -> None:
         one = vector_rate(env_id, args.envs, 1, args.seconds)
         two = vector_rate(env_id, args.envs, 2, args.seconds)
         print(f"| {env_id} | {one:,.0f} | {two:,.0f} | {two / one:.2f}x |")
+    print()
+    print(
+        f"| vector env ({args.envs} sub-envs), threads | Rust step, us | vector env step, us "
+        "| beyond Rust, us | reset, ms | steps per episode |"
+    )
+    print("|---|---|---|---|---|---|")
+    for env_id in soildoze.ENV_IDS:
+        if env_id == "SoilDozeParticles-v0":
+            continue  # its cost is the particles', split in `cargo bench --bench particles`
+        for threads in (1, 2):
+            r = vector_split(env_id, args.envs, threads, args.seconds)
+            print(
+                f"| {env_id}, {threads} | {r['rust_us']:,.0f} | {r['full_us']:,.0f} "
+                f"| {r['full_us'] - r['rust_us']:,.0f} | {r['reset_ms']:.2f} "
+                f"| {r['episode_steps']:.0f} |"
+            )
 
 
 if __name__ == "__main__":

@@ -69,7 +69,7 @@ class NativeVecEnv(VecEnv):
             self._elapsed[i] = 0
         if len(ended):
             seeds = [self.venv.episode_seed(int(i)) for i in ended]
-            batch.reset_some([int(i) for i in ended], seeds)
+            batch.reset_some(ended.tolist(), seeds)
             obs = batch.observations()
         return obs, rewards.astype(np.float32), dones, infos
 

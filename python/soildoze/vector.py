@@ -118,7 +118,7 @@ class SoilDozeVectorEnv(VectorEnv):
         resetting = np.flatnonzero(self._needs_reset)
         if len(resetting):
             seeds = [self.episode_seed(int(i)) for i in resetting]
-            self._batch.reset_some([int(i) for i in resetting], seeds)
+            self._batch.reset_some(resetting.tolist(), seeds)
             obs = self._batch.observations()
             rewards[resetting] = 0.0
             terminated[resetting] = False

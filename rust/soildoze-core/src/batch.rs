@@ -86,15 +86,17 @@ impl TaskBatch {
                 return Err(SimError::invalid("indices", &expected, format!("{indices:?}")));
             }
         }
-        let (scene, base) = (&self.scene, self.base_dir.as_deref());
-        let fresh = self.pool.install(|| {
-            seeds.par_iter().map(|&s| GradingTask::new(scene, s, base)).collect::<SimResult<Vec<_>>>()
-        })?;
-        for ((&i, &seed), task) in indices.iter().zip(seeds).zip(fresh) {
+        for ((&i, &seed), task) in indices.iter().zip(seeds).zip(self.fresh(seeds)?) {
             self.tasks[i] = task;
             self.seeds[i] = seed;
         }
         Ok(())
+    }
+
+    /// New episodes of the scene, one per seed, built in parallel.
+    fn fresh(&self, seeds: &[u64]) -> SimResult<Vec<GradingTask>> {
+        let (scene, base) = (&self.scene, self.base_dir.as_deref());
+        self.pool.install(|| seeds.par_iter().map(|&s| GradingTask::new(scene, s, base)).collect())
     }
 
     /// Resets every episode, `i` with `seeds[i]`, in parallel.
@@ -106,11 +108,7 @@ impl TaskBatch {
                 seeds.len().to_string(),
             ));
         }
-        let (scene, base) = (&self.scene, self.base_dir.as_deref());
-        let tasks = self.pool.install(|| {
-            seeds.par_iter().map(|&s| GradingTask::new(scene, s, base)).collect::<SimResult<Vec<_>>>()
-        })?;
-        self.tasks = tasks;
+        self.tasks = self.fresh(seeds)?;
         self.seeds = seeds.to_vec();
         Ok(())
     }
