@@ -126,3 +126,25 @@ def test_evaluate_scales_observations_as_the_model_was_trained(tmp_path: Path) -
     assert not np.allclose(final, obs) and not np.allclose(final, best)
     (tmp_path / "bare").mkdir()
     assert observation_normalizer(tmp_path / "bare" / "model.zip")(obs) is obs
+
+
+def test_evaluate_reports_where_the_edge_rides() -> None:
+    import gymnasium as gym  # noqa: PLC0415
+
+    import soildoze  # noqa: PLC0415
+
+    sys.path.insert(0, str(TRAINING))
+    from evaluate import evaluate  # noqa: PLC0415 (a script's module)
+
+    (row,) = evaluate(soildoze.grade_controller, "SoilDoze-v0", 1, 7)
+    # The same episode, the edge's height read from info: the scene's target is at 0 m.
+    env = gym.make("SoilDoze-v0")
+    obs, _ = env.reset(seed=7)
+    heights, done = [], False
+    while not done:
+        obs, _, term, trunc, info = env.step(soildoze.grade_controller(obs))
+        heights.append(info["edge_m"][2])
+        done = term or trunc
+    assert row["edge_above_m"] == pytest.approx(np.mean(heights), abs=1e-6)
+    # The scripted law holds the edge near the grade (6 mm above it over 50 terrains).
+    assert 0.0 < row["edge_above_m"] < 0.02

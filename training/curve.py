@@ -21,7 +21,8 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--env", default="SoilDoze-v0")
-    p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--episodes", type=int, default=5, help="baseline episodes")
+    p.add_argument("--seed", type=int, default=10_000, help="first baseline terrain seed")
     p.add_argument("--out", type=Path, default=Path("learning_curve.png"))
     args = p.parse_args(argv)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
@@ -43,10 +44,13 @@ def main(argv: list[str] | None = None) -> None:
         ret = np.mean(
             [
                 r["return"]
-                for r in evaluate(load_policy(name, None, 0), args.env, args.episodes, 10_000)
+                for r in evaluate(load_policy(name, None, 0), args.env, args.episodes, args.seed)
             ]
         )
         ax.axhline(ret, color=color, ls="--", label=f"{name} ({ret:.2f})")
+        if name == "scripted":
+            # The bar a learned policy is held to (issue 7).
+            ax.axhline(0.8 * ret, color=color, ls=":", label=f"80 % of scripted ({0.8 * ret:.2f})")
         print(f"{name}: mean return {ret:.3f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("mean evaluation return")

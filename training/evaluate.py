@@ -5,8 +5,9 @@
 
 Prints a table over N seeded episodes (seeds ``--seed`` to ``--seed + N - 1``) of the
 return, the final RMS grade error over the lane, the volume of soil moved to grade (the
-reduction of the volume error) and the stalled steps, and writes an animation of the
-first episode.
+reduction of the volume error), the stalled steps and the mean height of the cutting
+edge above the target grade over the episode (from the observation), and writes an
+animation of the first episode.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
+from soildoze.baseline import PROPRIO
 
 Policy = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 
@@ -73,10 +75,11 @@ def evaluate(
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         error0 = info["volume_error_m3"]
-        ret, stalls, frames = 0.0, 0, []
+        ret, stalls, frames, above = 0.0, 0, [], []
         while True:
             obs, r, term, trunc, info = env.step(policy(obs))
             ret += float(r)
+            above.append(float(obs[PROPRIO + 1]))
             stalls += int(info["stalled"])
             if gif and k == 0 and len(frames) < 400:
                 frames.append(env.render())
@@ -89,6 +92,8 @@ def evaluate(
                 "rms_error_m": info["rms_error_m"],
                 "moved_m3": error0 - info["volume_error_m3"],
                 "stalled_steps": stalls,
+                # Where the policy holds the edge: above the target leaves soil uncut.
+                "edge_above_m": float(np.mean(above)),
             }
         )
         if frames:
@@ -102,17 +107,20 @@ def evaluate(
 def print_table(name: str, rows: list[dict[str, float]]) -> None:
     """A Markdown table of the rows and their mean."""
     print(f"{name}:")
-    print("| seed | return | final RMS grade error (m) | volume to grade (m^3) | stalled steps |")
-    print("|---|---|---|---|---|")
+    print(
+        "| seed | return | final RMS grade error (m) | volume to grade (m^3) | stalled steps "
+        "| edge above target (m) |"
+    )
+    print("|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['seed']} | {r['return']:.3f} | {r['rms_error_m']:.4f} | {r['moved_m3']:.3f} "
-            f"| {r['stalled_steps']} |"
+            f"| {r['stalled_steps']} | {r['edge_above_m']:.4f} |"
         )
     mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k != "seed"}
     print(
         f"| mean | {mean['return']:.3f} | {mean['rms_error_m']:.4f} | {mean['moved_m3']:.3f} "
-        f"| {mean['stalled_steps']:.1f} |"
+        f"| {mean['stalled_steps']:.1f} | {mean['edge_above_m']:.4f} |"
     )
 
 
