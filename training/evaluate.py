@@ -22,9 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
-from soildoze.baseline import PROPRIO
 
 Policy = Callable[[NDArray[np.float32]], NDArray[np.float32]]
+# The observation ends in 10 proprioceptive entries whatever the map's size; the second is
+# the cutting edge's height above the target grade.
+EDGE_ABOVE_TARGET = -9
 
 
 def load_policy(spec: str, env: gym.Env, seed: int) -> Policy:
@@ -79,7 +81,7 @@ def evaluate(
         while True:
             obs, r, term, trunc, info = env.step(policy(obs))
             ret += float(r)
-            above.append(float(obs[PROPRIO + 1]))
+            above.append(float(obs[EDGE_ABOVE_TARGET]))
             stalls += int(info["stalled"])
             if gif and k == 0 and len(frames) < 400:
                 frames.append(env.render())
