@@ -146,5 +146,6 @@ def test_evaluate_reports_where_the_edge_rides() -> None:
         heights.append(info["edge_m"][2])
         done = term or trunc
     assert row["edge_above_m"] == pytest.approx(np.mean(heights), abs=1e-6)
+    assert row["edge_off_m"] == pytest.approx(np.mean(np.abs(heights)), abs=1e-6)
     # The scripted law holds the edge near the grade (6 mm above it over 50 terrains).
-    assert 0.0 < row["edge_above_m"] < 0.02
+    assert 0.0 < row["edge_above_m"] <= row["edge_off_m"] < 0.02

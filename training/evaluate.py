@@ -5,9 +5,9 @@
 
 Prints a table over N seeded episodes (seeds ``--seed`` to ``--seed + N - 1``) of the
 return, the final RMS grade error over the lane, the volume of soil moved to grade (the
-reduction of the volume error), the stalled steps and the mean height of the cutting
-edge above the target grade over the episode (from the observation), and writes an
-animation of the first episode.
+reduction of the volume error), the stalled steps and where the cutting edge rode over
+the episode (its mean height above the target grade, and its mean distance from it, from
+the observation), and writes an animation of the first episode.
 """
 
 from __future__ import annotations
@@ -94,8 +94,10 @@ def evaluate(
                 "rms_error_m": info["rms_error_m"],
                 "moved_m3": error0 - info["volume_error_m3"],
                 "stalled_steps": stalls,
-                # Where the policy holds the edge: above the target leaves soil uncut.
+                # Where the policy holds the edge: above the target leaves soil uncut,
+                # below it digs a trench.
                 "edge_above_m": float(np.mean(above)),
+                "edge_off_m": float(np.mean(np.abs(above))),
             }
         )
         if frames:
@@ -111,18 +113,18 @@ def print_table(name: str, rows: list[dict[str, float]]) -> None:
     print(f"{name}:")
     print(
         "| seed | return | final RMS grade error (m) | volume to grade (m^3) | stalled steps "
-        "| edge above target (m) |"
+        "| edge above target (m) | edge off target (m) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['seed']} | {r['return']:.3f} | {r['rms_error_m']:.4f} | {r['moved_m3']:.3f} "
-            f"| {r['stalled_steps']} | {r['edge_above_m']:.4f} |"
+            f"| {r['stalled_steps']} | {r['edge_above_m']:.4f} | {r['edge_off_m']:.4f} |"
         )
     mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k != "seed"}
     print(
         f"| mean | {mean['return']:.3f} | {mean['rms_error_m']:.4f} | {mean['moved_m3']:.3f} "
-        f"| {mean['stalled_steps']:.1f} | {mean['edge_above_m']:.4f} |"
+        f"| {mean['stalled_steps']:.1f} | {mean['edge_above_m']:.4f} | {mean['edge_off_m']:.4f} |"
     )
 
 
