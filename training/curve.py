@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
         )
         ax.axhline(ret, color=color, ls="--", label=f"{name} ({ret:.2f})")
         if name == "scripted":
-            # The bar a learned policy is held to (issue 7).
+            # The bar the learned policy is held to (README, "Training").
             ax.axhline(0.8 * ret, color=color, ls=":", label=f"80 % of scripted ({0.8 * ret:.2f})")
         print(f"{name}: mean return {ret:.3f}")
     ax.set_xlabel("environment steps")
