@@ -25,13 +25,18 @@ RECORD = HERE / "rollouts.json"
 ENV_CASES = [
     ("SoilDoze-v0", "SoilDoze-v0", 7, 120),
     ("SoilDozeBlade-v0", "SoilDozeBlade-v0", 7, 120),
-    ("SoilDozeParticles-v0", "SoilDozeParticles-v0", 7, 40),
+    ("SoilDozeParticles-v0", "SoilDozeParticles-v0", 7, 150),
     ("SoilDoze-v0 erosion+compaction clay", "SoilDoze-v0", 3, 60),
 ]
 #: Extra keyword arguments per case name.
 ENV_KWARGS: dict[str, dict[str, Any]] = {
     "SoilDoze-v0 erosion+compaction clay": {"soil": "clay", "erosion": True, "compaction": True},
 }
+#: (name, env id, sub-envs, seed, steps) of the native vector env.
+VECTOR_CASES = [
+    ("vector SoilDoze-v0", "SoilDoze-v0", 3, 11, 320),
+    ("vector SoilDozeBlade-v0", "SoilDozeBlade-v0", 3, 11, 320),
+]
 #: (scene, soil, depth, speed, duration) of the blade rig.
 RIG_CASES = [
     ("blade_fee", "sand", 0.1, 0.5, 1.0),
@@ -77,6 +82,34 @@ def env_rollout(env_id: str, seed: int, steps: int, keys: list[str] | None, **kw
     return {"sha256": h.hexdigest(), "keys": keys}
 
 
+def vector_rollout(
+    env_id: str, num_envs: int, seed: int, steps: int, keys: list[str] | None
+) -> dict:
+    """Hashes a native vector env's rollout (through autoresets) on 2 threads."""
+    import gymnasium as gym
+
+    import soildoze  # noqa: F401 (registers the ids)
+
+    env = gym.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=2
+    )
+    obs, _ = env.reset(seed=seed)
+    h = hashlib.sha256()
+    h.update(obs.tobytes())
+    rng = np.random.default_rng(seed)
+    for i in range(steps):
+        actions = rng.uniform(-1, 1, (num_envs, 2)).astype(np.float32)
+        obs, rewards, terminated, truncated, info = env.step(actions)
+        if keys is None and i == 0:
+            keys = sorted(k for k in info if not k.startswith("_"))
+        for v in (obs, rewards, terminated, truncated):
+            h.update(np.ascontiguousarray(v).tobytes())
+        for k in keys or []:
+            _feed(h, info.get(k, "<missing>"))
+    env.close()
+    return {"sha256": h.hexdigest(), "keys": keys or []}
+
+
 def rig_rollout(scene: str, soil: str, depth: float, speed: float, duration: float) -> dict:
     """Hashes a blade-rig run's series."""
     import soildoze
@@ -97,6 +130,9 @@ def compute(record: dict | None = None) -> dict:
     for name, env_id, seed, steps in ENV_CASES:
         keys = record[name]["keys"] if record else None
         out[name] = env_rollout(env_id, seed, steps, keys, **ENV_KWARGS.get(name, {}))
+    for name, env_id, num_envs, seed, steps in VECTOR_CASES:
+        keys = record[name]["keys"] if record else None
+        out[name] = vector_rollout(env_id, num_envs, seed, steps, keys)
     for scene, soil, depth, speed, duration in RIG_CASES:
         out[f"rig {scene} {soil}"] = rig_rollout(scene, soil, depth, speed, duration)
     return out
