@@ -30,18 +30,26 @@ def test_trajectories_equal_single_envs_seeded_seed_plus_i_through_autoresets(th
     done = [False] * n
     rng = np.random.default_rng(1)
     # 300 steps cross the lane: 320 steps take every sub-env through one autoreset.
+    resets = 0
     for _ in range(320):
         actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
-        obs, rewards, term, trunc, _ = venv.step(actions)
+        obs, rewards, term, trunc, info = venv.step(actions)
         for i, e in enumerate(singles):
             if done[i]:
-                o, _ = e.reset()
+                o, single_info = e.reset()
                 r, te, tr = 0.0, False, False
+                resets += 1
             else:
-                o, r, te, tr, _ = e.step(actions[i])
+                o, r, te, tr, single_info = e.step(actions[i])
             done[i] = te or tr
             np.testing.assert_array_equal(o, obs[i])
             assert (r, te, tr) == (rewards[i], term[i], trunc[i])
+            # Every key of the single env's info, with its value (the reset's after an
+            # autoreset, not the discarded step's).
+            assert set(single_info) <= set(info), set(single_info) - set(info)
+            for k, v in single_info.items():
+                np.testing.assert_array_equal(np.asarray(info[k][i]), np.asarray(v), err_msg=k)
+    assert resets >= n
 
 
 def test_vector_refuses_bad_actions() -> None:

@@ -101,7 +101,7 @@ class SoilDozeVectorEnv(VectorEnv):
         obs = self._batch.reset([self.episode_seed(i) for i in range(self.num_envs)])
         self._elapsed[:] = 0
         self._needs_reset[:] = False
-        return obs, {}
+        return obs, self._batch.infos()
 
     def step(self, actions: NDArray[np.float32]) -> _VectorStep:
         """Steps every sub-env (or resets those whose episode ended in the last step)."""
@@ -110,19 +110,16 @@ class SoilDozeVectorEnv(VectorEnv):
             raise InvalidAction(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise InvalidAction("actions: expected finite values, got NaN or infinity")
-        obs, rewards, terminated, info = self._batch.step(a)
+        # NEXT_STEP autoreset: sub-envs that ended last step start again now, in the same
+        # parallel call as the others' steps; their actions are ignored and their info is
+        # the reset's.
+        resets: list[int | None] = [
+            self.episode_seed(i) if self._needs_reset[i] else None for i in range(self.num_envs)
+        ]
+        obs, rewards, terminated, info = self._batch.step(a, resets)
         self._elapsed += 1
+        self._elapsed[self._needs_reset] = 0
         truncated = self._elapsed >= self._max_steps
-        # NEXT_STEP autoreset: sub-envs that ended last step start again now, their step
-        # this time discarded (the core stepped them; the reset replaces that state).
-        resetting = np.flatnonzero(self._needs_reset)
-        if len(resetting):
-            seeds = [self.episode_seed(int(i)) for i in resetting]
-            self._batch.reset_some(resetting.tolist(), seeds)
-            obs = self._batch.observations()
-            rewards[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            self._elapsed[resetting] = 0
+        truncated[self._needs_reset] = False
         self._needs_reset = terminated | truncated
         return obs, rewards, terminated, truncated, info

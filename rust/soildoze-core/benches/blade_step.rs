@@ -6,7 +6,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 

@@ -5,7 +5,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::vehicle::{CtlCommand, MachineWorld};
 
 fn per_step_us(label: &str, overrides: &[(String, OverrideValue)], lift: f64) -> f64 {

@@ -4,7 +4,7 @@
 //! `cargo bench -p soildoze-core --bench particles`.
 use std::time::Instant;
 
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 

@@ -1,7 +1,7 @@
 //! Drives the compact track loader of `envs/ctl_default.toml` and prints its state every
 //! quarter second: `cargo run --release -p soildoze-core --example drive [MODE] [RATE_HZ]`,
 //! MODE one of rest, lift, slam, roll, drive (blade down at 1 m/s), turn.
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::vehicle::{CtlCommand, MachineWorld};
 
 fn main() {

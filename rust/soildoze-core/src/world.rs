@@ -3,72 +3,19 @@
 //! erosion, compaction). A subsystem the scene leaves out is `None`: not allocated, not
 //! stepped.
 
+use crate::config::Scene;
 use crate::error::SimResult;
-use crate::particles::Particles;
+use crate::particles::{BladeBox, Particles};
 use crate::rng::Rng;
-use crate::scene::Scene;
-use crate::soil::fee::FeeHeuristics;
-use crate::soil::state::GRAVITY;
-use crate::soil::SoilMaterial;
+use crate::soil::{SceneMaterial, SoilMaterial};
 use crate::terrain::compaction::{compact_cell, CompactionModel};
 use crate::terrain::erosion::{Erosion, ErosionParams};
 use crate::terrain::grid::{CellRect, Grid, Layer};
 use crate::terrain::procgen;
 use crate::terrain::profile::ProfileSampling;
 use crate::tool::blade::{Blade, BladePose, BladeWrench, FeeSampling};
-use crate::tool::pile::{section_shape, Pile};
-
-/// A scene's material with the scene's FEE settings applied and the constants the step
-/// needs, computed once.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SceneMaterial {
-    /// The material as loaded.
-    pub material: SoilMaterial,
-    /// Its FEE heuristics with the scene's overrides.
-    pub heuristics: FeeHeuristics,
-    /// Soil-tool friction angle, rad (the scene's override or the material's).
-    pub tool_friction_angle: f64,
-    /// tan(angle of repose).
-    pub tan_repose: f64,
-    /// Void ratio of loose (moved) soil: the material's loosest, `e_max`.
-    pub loose_void_ratio: f64,
-    /// Weight per solid volume, water included: `rho_p (1 + w) g`, N/m^3.
-    pub solid_unit_weight: f64,
-}
-
-impl SceneMaterial {
-    fn new(material: SoilMaterial, scene: &Scene) -> Self {
-        let mut h = material.fee_heuristics();
-        let f = &scene.fee;
-        if let Some(v) = f.surcharge_factor {
-            h.surcharge_factor = v;
-        }
-        if let Some(v) = f.move_down_pressure_pa {
-            h.move_down_pressure = v;
-        }
-        if let Some(v) = f.move_up_pressure_pa {
-            h.move_up_pressure = v;
-        }
-        if let Some(v) = f.force_filter {
-            h.filter = v;
-        }
-        if let Some(v) = f.tangent_fade_s_per_m {
-            h.tangent_fade = v;
-        }
-        let d = &material.density;
-        Self {
-            tool_friction_angle: f
-                .tool_friction_angle_deg
-                .unwrap_or(material.strength.tool_friction_angle_deg)
-                .to_radians(),
-            tan_repose: material.erosion.angle_of_repose_deg.to_radians().tan(),
-            loose_void_ratio: d.void_ratio_max,
-            solid_unit_weight: d.particle_density_kg_m3 * (1.0 + d.water_content) * GRAVITY,
-            heuristics: h,
-            material,
-        }
-    }
-}
+use crate::tool::pile::{Pile, PileSection};
+use crate::tool::surcharge::{PileSurcharge, Surcharge};
 
 /// The soil ledger: solid volume by where it is, m^3. `total` is constant over any run.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -147,8 +94,10 @@ impl SoilWorld {
     /// Builds the world of `scene`, its terrain generated from `seed`. Relative paths to
     /// material files are taken from `base_dir`.
     pub fn new(scene: &Scene, seed: u64, base_dir: Option<&std::path::Path>) -> SimResult<Self> {
-        let materials: Vec<SceneMaterial> =
-            scene.materials(base_dir)?.into_iter().map(|m| SceneMaterial::new(m, scene)).collect();
+        let materials: Vec<SceneMaterial> = crate::soil::scene_material::strata_materials(scene, base_dir)?
+            .into_iter()
+            .map(|m| SceneMaterial::new(m, scene))
+            .collect();
         let (nx, ny) = scene.grid_size();
         let cell = scene.grid.cell_size_m;
         let origin = scene.grid.origin_m;
@@ -206,7 +155,7 @@ impl SoilWorld {
         // A machine's blade has the machine's geometry; the scene still sets the slicing.
         let (width, height, thickness) = match &scene.vehicle {
             Some(v) => {
-                let cfg = crate::vehicle::CtlConfig::load(&v.model)?;
+                let cfg = crate::config::CtlConfig::load(&v.model)?;
                 (cfg.blade.width_m, cfg.blade.height_m, cfg.blade.thickness_m)
             }
             None => (b.width_m, b.height_m, b.thickness_m),
@@ -262,22 +211,25 @@ impl SoilWorld {
     /// One physics step of the blade at `pose` moving at `velocity` (world, m/s).
     pub fn step(&mut self, pose: BladePose, velocity: [f64; 3]) -> StepReport {
         if let Some(particles) = &mut self.particles {
-            particles.update_surcharge(&self.blade.particle_box(&pose));
+            particles.update_surcharge(&BladeBox::of(&self.blade, &pose));
         }
-        let wrench = self.blade.soil_forces(
-            &pose,
-            velocity,
-            &self.grid,
-            &self.materials,
-            &self.pile,
-            self.particles.as_ref(),
-        );
+        let pile = PileSurcharge {
+            pile: &self.pile,
+            materials: &self.materials,
+            slice_width: self.blade.slice_width(),
+        };
+        let surcharge: &dyn Surcharge = match &self.particles {
+            // With particles: the weight of the particles over the wedge's top.
+            Some(particles) => particles,
+            None => &pile,
+        };
+        let wrench = self.blade.soil_forces(&pose, velocity, &self.grid, &self.materials, surcharge);
         let prev = self.prev_pose.unwrap_or(pose);
         let f = pose.forward();
         let travel = ((pose.edge[0] - prev.edge[0]) * f[0] + (pose.edge[1] - prev.edge[1]) * f[1]).max(0.0);
         let carved = self.carve(&pose, travel);
         if let Some(particles) = &mut self.particles {
-            let (from, to) = (self.blade.particle_box(&prev), self.blade.particle_box(&pose));
+            let (from, to) = (BladeBox::of(&self.blade, &prev), BladeBox::of(&self.blade, &pose));
             let depths: Vec<f64> = self.blade.slices.iter().map(|s| s.diag.depth).collect();
             particles.spawn(&to, &depths);
             let changed = particles.step(&mut self.grid, Some(&from), Some(&to), self.scene.dt_s);
@@ -443,21 +395,9 @@ impl SoilWorld {
             || (iy + 1 < ny && steep(i + nx))
     }
 
-    /// Bulk section (m^2) and mean tan(repose) of slice `k`'s pile.
-    pub fn pile_section(&self, k: usize) -> (f64, f64) {
-        let solids = self.pile.slice_solids(k);
-        let total: f64 = solids.iter().sum();
-        if total <= 0.0 {
-            return (0.0, self.materials[0].tan_repose);
-        }
-        let w_s = self.blade.slice_width();
-        let mut area = 0.0;
-        let mut tan = 0.0;
-        for (m, &s) in solids.iter().enumerate() {
-            area += s * (1.0 + self.materials[m].loose_void_ratio) / w_s;
-            tan += s * self.materials[m].tan_repose;
-        }
-        (area, tan / total)
+    /// The pile's section in front of slice `k`, `None` when it holds no soil.
+    pub fn pile_section(&self, k: usize) -> Option<PileSection> {
+        self.pile.section(k, &self.materials, self.blade.slice_width())
     }
 
     /// Puts `solid` m^3 of material `m` as loose soil on the cell at world (x, y), or
@@ -523,7 +463,7 @@ impl SoilWorld {
         // Lateral exchange, from a snapshot of the sections (no sweep-order bias).
         let ex = self.scene.pile.lateral_exchange;
         if ex > 0.0 && n > 1 {
-            let areas: Vec<f64> = (0..n).map(|k| self.pile_section(k).0).collect();
+            let areas: Vec<f64> = (0..n).map(|k| self.pile_section(k).map_or(0.0, |s| s.area)).collect();
             for k in 0..n - 1 {
                 let (a, b) = (areas[k], areas[k + 1]);
                 if a > b && a > 0.0 {
@@ -537,12 +477,11 @@ impl SoilWorld {
         let back = self.blade.height * pose.angle.cos() + self.blade.thickness + 0.5 * cell;
         let backing = velocity[0] * f[0] + velocity[1] * f[1] < 0.0;
         for k in 0..n {
-            let (area, tan) = self.pile_section(k);
-            if area <= 0.0 {
+            let Some(PileSection { area, tan_repose: tan, height: h, reach: b, .. }) = self.pile_section(k)
+            else {
                 continue;
-            }
+            };
             let [x, y] = self.blade.slice_xy(pose, k);
-            let (h, b) = section_shape(area, tan);
             let depth = self.blade.slices[k].diag.depth;
             if backing || depth < -h {
                 self.release_slice(k, x, y, f, b);
@@ -596,11 +535,9 @@ impl SoilWorld {
     pub fn release_pile(&mut self, pose: &BladePose) {
         let f = pose.forward();
         for k in 0..self.blade.slices.len() {
-            let (area, tan) = self.pile_section(k);
-            if area > 0.0 {
+            if let Some(section) = self.pile_section(k) {
                 let [x, y] = self.blade.slice_xy(pose, k);
-                let (_, b) = section_shape(area, tan);
-                self.release_slice(k, x, y, f, b);
+                self.release_slice(k, x, y, f, section.reach);
             }
         }
     }

@@ -2,7 +2,7 @@
 //! slammed and pressed, full speed into a mound, a 30 degree slope, very soft and very
 //! stiff soils, time steps from 1/240 to 1/20 s; and its tractive behaviour.
 
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::vehicle::tractive::{cut_at, drawbar_curve, level_scene};
 use soildoze_core::vehicle::{CtlCommand, MachineWorld};
 

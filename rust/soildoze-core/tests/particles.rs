@@ -2,12 +2,14 @@
 //! determinism and the particle-free scenes.
 mod common;
 
-use soildoze_core::particles::{Particles, ParticlesConfig};
-use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::config::ParticlesConfig;
+use soildoze_core::config::{OverrideValue, Scene};
+use soildoze_core::env::rig::{BladeRig, RigCommand};
+use soildoze_core::particles::Particles;
 use soildoze_core::rng::Rng;
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::soil::SceneMaterial;
 use soildoze_core::terrain::grid::{Grid, Layer};
-use soildoze_core::world::{SceneMaterial, SoilWorld};
+use soildoze_core::world::SoilWorld;
 
 /// The scene's materials (sand over loam) with their constants.
 fn materials() -> Vec<SceneMaterial> {

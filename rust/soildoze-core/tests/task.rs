@@ -2,8 +2,9 @@
 //! the lane, stays finite and loses no soil; the compact track loader stalls where the
 //! point-mass carrier's drawbar pull would too.
 
-use soildoze_core::scene::{OverrideValue, Scene};
-use soildoze_core::task::{GradingTask, PROPRIO_LEN};
+use soildoze_core::config::{OverrideValue, Scene};
+use soildoze_core::env::task::{GradingTask, PROPRIO_LEN};
+use soildoze_core::vehicle::Part;
 
 /// The scripted law of `soildoze.grade_controller`: lift against the edge's height above
 /// the target, pitch back to zero.
@@ -59,17 +60,18 @@ fn the_scripted_grader_grades_the_lane_with_either_carrier() {
 #[test]
 fn the_machine_carries_the_blade_along_the_lane() {
     let task = GradingTask::new(&load(true), 0, None).unwrap();
-    let m = task.machine().expect("the CTL scene has a machine");
-    let edge = m.state.blade_pose.edge;
+    let has_tracks = |t: &GradingTask| t.carrier().outlines().0.iter().any(|(p, _)| *p == Part::Track);
+    assert!(has_tracks(&task), "the CTL scene's carrier is the loader");
+    let edge = task.carrier().edge();
     assert!((edge[0] - task.config.lane_start_x_m).abs() < 1e-3, "edge starts at x = {}", edge[0]);
     let above = edge[2] - task.world.grid.sample(edge[0], edge[1]);
     assert!((above - task.config.start_edge_height_m).abs() < 1e-3, "edge starts {above} m above the ground");
     let point = GradingTask::new(&load(false), 0, None).unwrap();
-    assert!(point.machine().is_none());
+    assert!(!has_tracks(&point));
     // `vehicle = false` takes the machine out of a scene that has one.
     let off = [("vehicle".to_string(), OverrideValue::Bool(false))];
     let bare = GradingTask::new(&Scene::load("soildoze_v0", &off).unwrap(), 0, None).unwrap();
-    assert!(bare.machine().is_none());
+    assert!(!has_tracks(&bare));
 }
 
 #[test]

@@ -3,8 +3,8 @@
 mod common;
 
 use soildoze_core::assets;
-use soildoze_core::rig::{BladeRig, RigCommand};
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
+use soildoze_core::env::rig::{BladeRig, RigCommand};
 use soildoze_core::world::SoilWorld;
 
 fn ov(k: &str, v: OverrideValue) -> (String, OverrideValue) {

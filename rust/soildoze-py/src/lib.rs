@@ -377,5 +377,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(truth::sim_slice_soil, m)?)?;
     m.add_function(wrap_pyfunction!(truth::sim_soil_at, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The proprioception's names, in their order at the end of every observation.
+    m.add("PROPRIO_NAMES", pyo3::types::PyTuple::new(m.py(), soildoze_core::env::task::PROPRIO_NAMES)?)?;
     Ok(())
 }

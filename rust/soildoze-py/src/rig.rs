@@ -1,11 +1,11 @@
 //! `soildoze.BladeRig`: the blade rig over a scene (conversion only; the physics is in
-//! `soildoze_core::rig`).
+//! `soildoze_core::env::rig`).
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use soildoze_core::rig::{BladeRig, RigCommand, RigProfile, RigSeries, AHEAD_OFFSETS};
-use soildoze_core::scene::{OverrideValue, Scene};
+use soildoze_core::config::{OverrideValue, Scene};
+use soildoze_core::env::rig::{BladeRig, RigCommand, RigProfile, RigSeries, AHEAD_OFFSETS};
 use soildoze_core::soil::fee::smooth_tool_friction;
 use soildoze_core::SimError;
 
@@ -47,14 +47,41 @@ pub fn load_scene(
 ) -> PyResult<(Scene, Option<std::path::PathBuf>)> {
     let mut s = Scene::load(scene, overrides).map_err(|e| errors::to_py(py, e))?;
     if let Some(soil) = soil {
-        for l in &mut s.soil.layers {
-            l.material = soil.to_owned();
-        }
+        s.replace_soil(soil);
     }
     let base = std::path::Path::new(scene)
         .parent()
         .filter(|p| scene.ends_with(".toml") && !p.as_os_str().is_empty());
     Ok((s, base.map(|p| p.to_path_buf())))
+}
+
+/// A TOML table as a Python dict (nested tables as dicts, arrays as lists).
+pub fn table_to_dict<'py>(py: Python<'py>, table: &toml::Table) -> PyResult<Bound<'py, PyDict>> {
+    fn value<'py>(py: Python<'py>, v: &toml::Value) -> PyResult<Bound<'py, PyAny>> {
+        Ok(match v {
+            toml::Value::String(s) => s.into_pyobject(py)?.into_any(),
+            toml::Value::Integer(i) => i.into_pyobject(py)?.into_any(),
+            toml::Value::Float(f) => f.into_pyobject(py)?.into_any(),
+            toml::Value::Boolean(b) => pyo3::types::PyBool::new(py, *b).to_owned().into_any(),
+            toml::Value::Datetime(d) => d.to_string().into_pyobject(py)?.into_any(),
+            toml::Value::Array(a) => {
+                let items = a.iter().map(|x| value(py, x)).collect::<PyResult<Vec<_>>>()?;
+                pyo3::types::PyList::new(py, items)?.into_any()
+            }
+            toml::Value::Table(t) => table_to_dict(py, t)?.into_any(),
+        })
+    }
+    let d = PyDict::new(py);
+    for (k, v) in table {
+        d.set_item(k, value(py, v)?)?;
+    }
+    Ok(d)
+}
+
+/// The scene as a dict of its resolved values (defaults filled in, overrides applied).
+pub fn scene_dict<'py>(py: Python<'py>, scene: &Scene) -> PyResult<Bound<'py, PyDict>> {
+    let table = scene.to_table().map_err(|e| errors::to_py(py, e))?;
+    table_to_dict(py, &table)
 }
 
 /// The seed's simplified blade environment: a kinematic blade, commanded by depth,
@@ -224,6 +251,12 @@ impl PyBladeRig {
     fn origin(&self) -> (f64, f64) {
         let o = self.rig.world.grid.origin();
         (o[0], o[1])
+    }
+
+    /// The resolved scene (defaults filled in, overrides applied), as nested dicts.
+    #[getter]
+    fn scene_config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        scene_dict(py, &self.rig.world.scene)
     }
 
     /// The scene's name.

@@ -1,4 +1,4 @@
-//! `soildoze._core.Sim`: one grading episode (`soildoze_core::task`) behind `reset` and
+//! `soildoze._core.Sim`: one grading episode (`soildoze_core::env::task`) behind `reset` and
 //! `step`. Conversion only: each call checks its arguments, runs the core once with the
 //! GIL released, and writes the observation into a numpy array.
 
@@ -7,14 +7,17 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use numpy::{PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use soildoze_core::batch::TaskBatch;
-use soildoze_core::render::{render_top_down, Overlay, Polygon, Segment, Style, View};
-use soildoze_core::scene::Scene;
-use soildoze_core::task::{GradingTask, StepInfo, MAP_CLIP_M, PROPRIO_LEN};
+use soildoze_core::config::Scene;
+use soildoze_core::env::batch::TaskBatch;
+use soildoze_core::env::task::{MAP_CLIP_M, PROPRIO_LEN};
+use soildoze_core::env::GradingTask;
+use soildoze_core::info::{Info, InfoValue};
+use soildoze_core::vehicle::Part;
 use soildoze_core::SimError;
+use soildoze_render::{render_top_down, Overlay, Polygon, Segment, Style, View};
 
 use crate::errors;
-use crate::rig::{load_scene, overrides_from};
+use crate::rig::{load_scene, overrides_from, scene_dict};
 
 /// One grading episode over a scene: `reset(seed)` builds the terrain from the seed,
 /// `step(action)` advances `frame_skip` physics steps.
@@ -44,60 +47,64 @@ where
     })
 }
 
-fn info_dict<'py>(py: Python<'py>, task: &GradingTask, s: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
+/// A step's info as a dict (names to floats, bools, lists of floats, strings).
+fn info_dict<'py>(py: Python<'py>, info: &Info) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("reward_progress", s.reward.progress)?;
-    d.set_item("reward_stall", s.reward.stall)?;
-    d.set_item("reward_effort", s.reward.effort)?;
-    d.set_item("stalled", s.stalled)?;
-    d.set_item("blade_force_n", s.blade_force.to_vec())?;
-    d.set_item("speed_m_s", s.speed)?;
-    d.set_item("volume_error_m3", s.volume_error)?;
-    d.set_item("rms_error_m", s.rms_error)?;
-    let ledger = s.ledger;
-    d.set_item("soil_solid_volume_m3", ledger.grid + ledger.pile + ledger.particles)?;
-    d.set_item("spilled_solid_volume_m3", ledger.spilled)?;
-    let edge = task.edge();
-    d.set_item("edge_m", edge.to_vec())?;
-    // The FEE of the last step, summed over the blade's slices in contact.
-    let blade = &task.world.blade;
-    let w_s = blade.slice_width();
-    let names = ["fee_term_gamma_n", "fee_term_c_n", "fee_term_q_n", "fee_term_ca_n"];
-    for (j, name) in names.iter().enumerate() {
-        let v: f64 = blade.slices.iter().filter(|k| k.diag.depth > 0.0).map(|k| k.diag.terms[j] * w_s).sum();
-        d.set_item(*name, v)?;
-    }
-    let cutting: Vec<_> = blade.slices.iter().filter(|k| k.diag.depth > 0.0).collect();
-    let mean = |f: &dyn Fn(&soildoze_core::tool::blade::SliceDiag) -> f64| {
-        if cutting.is_empty() {
-            0.0
-        } else {
-            cutting.iter().map(|k| f(&k.diag)).sum::<f64>() / cutting.len() as f64
+    for (k, v) in info.entries() {
+        match v {
+            InfoValue::Float(x) => d.set_item(*k, *x)?,
+            InfoValue::Bool(x) => d.set_item(*k, *x)?,
+            InfoValue::Floats(x) => d.set_item(*k, x.clone())?,
+            InfoValue::Text(x) => d.set_item(*k, x.as_str())?,
         }
-    };
-    d.set_item("fee_depth_m", mean(&|g| g.depth))?;
-    d.set_item("fee_beta_rad", mean(&|g| g.beta))?;
-    d.set_item("fee_surcharge_n_m", mean(&|g| g.surcharge))?;
-    // Ground truth of the soil just ahead of the edge.
-    if let Some((m, p)) = task.world.soil_at(edge[0] + 0.1, edge[1]) {
-        d.set_item("soil_material", task.world.materials[m].material.name.clone())?;
-        d.set_item("soil_friction_angle_rad", p.friction_angle)?;
-        d.set_item("soil_cohesion_pa", p.cohesion)?;
-        d.set_item("soil_unit_weight_n_m3", p.unit_weight)?;
-        d.set_item("soil_void_ratio", p.void_ratio)?;
-        d.set_item("soil_relative_density", p.relative_density)?;
     }
-    // The machine's state, when the scene has one.
-    if let Some(m) = task.machine() {
-        let c = &m.state;
-        d.set_item("chassis_position_m", c.position.to_vec())?;
-        d.set_item("chassis_yaw_pitch_roll_rad", vec![c.yaw, c.chassis_pitch, c.chassis_roll])?;
-        d.set_item("arm_lift_rad", c.lift)?;
-        d.set_item("track_slip", c.slip.to_vec())?;
-        d.set_item("track_sinkage_m", c.sinkage.to_vec())?;
-        d.set_item("track_load_n", c.track_load.to_vec())?;
-        d.set_item("track_traction_n", c.traction.to_vec())?;
-        d.set_item("traction_limit_n", c.traction_limit)?;
+    Ok(d)
+}
+
+/// N steps' infos as one dict of arrays, a row per sub-env: floats and bools as (N,)
+/// arrays, vectors as (N, k) arrays, names as lists. Every info of a batch has the same
+/// keys (`soildoze_core::env::info`).
+fn info_columns<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let Some(first) = infos.first() else { return Ok(d) };
+    for (j, (k, v0)) in first.entries().iter().enumerate() {
+        fn value_at(i: &Info, j: usize) -> &InfoValue {
+            &i.entries()[j].1
+        }
+        let at = |i| value_at(i, j);
+        match v0 {
+            InfoValue::Float(_) => {
+                let col: Vec<f64> = infos
+                    .iter()
+                    .map(|i| if let InfoValue::Float(x) = at(i) { *x } else { f64::NAN })
+                    .collect();
+                d.set_item(*k, PyArray1::from_vec(py, col))?;
+            }
+            InfoValue::Bool(_) => {
+                let col: Vec<bool> = infos.iter().map(|i| matches!(at(i), InfoValue::Bool(true))).collect();
+                d.set_item(*k, PyArray1::from_vec(py, col))?;
+            }
+            InfoValue::Floats(x0) => {
+                let width = x0.len();
+                let mut flat = Vec::with_capacity(infos.len() * width);
+                for i in infos {
+                    match at(i) {
+                        InfoValue::Floats(x) if x.len() == width => flat.extend_from_slice(x),
+                        _ => flat.extend(std::iter::repeat(f64::NAN).take(width)),
+                    }
+                }
+                let arr = numpy::ndarray::Array2::from_shape_vec((infos.len(), width), flat)
+                    .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+                d.set_item(*k, PyArray2::from_owned_array(py, arr))?;
+            }
+            InfoValue::Text(_) => {
+                let col: Vec<&str> = infos
+                    .iter()
+                    .map(|i| if let InfoValue::Text(x) = at(i) { x.as_str() } else { "" })
+                    .collect();
+                d.set_item(*k, col)?;
+            }
+        }
     }
     Ok(d)
 }
@@ -140,7 +147,7 @@ impl PySim {
         let task = guarded(py, "reset", || GradingTask::new(scene, seed, base.as_deref()))?
             .map_err(|e| errors::to_py(py, e))?;
         self.task = task;
-        let info = info_dict(py, &self.task, self.task.last())?;
+        let info = info_dict(py, &self.task.info())?;
         Ok((self.observe(py), info))
     }
 
@@ -170,9 +177,12 @@ impl PySim {
         }
         let a = [action[0], action[1]];
         let task = &mut self.task;
-        let info = guarded(py, "step", || task.step(a))?;
-        let d = info_dict(py, &self.task, &info)?;
-        Ok((self.observe(py), info.reward.total(), info.terminated, d))
+        let (step, info) = guarded(py, "step", || {
+            let step = task.step(a);
+            (step, task.info())
+        })?;
+        let d = info_dict(py, &info)?;
+        Ok((self.observe(py), step.reward.total(), step.terminated, d))
     }
 
     /// A top-down frame (height, width, 3) uint8: terrain shaded and coloured by cut (red)
@@ -191,30 +201,17 @@ impl PySim {
             let target = vec![task.config.target_height_m; g.nx() * g.ny()];
             let e = task.edge();
             let half = 0.5 * task.world.blade.width;
-            let yellow = [240, 180, 20];
-            let (polygons, yaw) = match task.machine() {
-                // The tracks first, the body over them.
-                Some(m) => {
-                    let [body, left, right] = m.outlines();
-                    let track = |p: [[f64; 2]; 4]| Polygon { points: p.to_vec(), color: [60, 60, 60] };
-                    (
-                        vec![track(left), track(right), Polygon { points: body.to_vec(), color: yellow }],
-                        m.state.yaw,
-                    )
-                }
-                None => (
-                    vec![Polygon {
-                        points: vec![
-                            [e[0] - 4.0, -0.9],
-                            [e[0] - 1.1, -0.9],
-                            [e[0] - 1.1, 0.9],
-                            [e[0] - 4.0, 0.9],
-                        ],
-                        color: yellow,
-                    }],
-                    0.0,
-                ),
-            };
+            let (parts, yaw) = task.carrier().outlines();
+            let polygons: Vec<Polygon> = parts
+                .into_iter()
+                .map(|(part, p)| Polygon {
+                    points: p.to_vec(),
+                    color: match part {
+                        Part::Body => [240, 180, 20],
+                        Part::Track => [60, 60, 60],
+                    },
+                })
+                .collect();
             let (s, c) = yaw.sin_cos();
             let blade = Segment {
                 a: [e[0] + s * half, e[1] - c * half],
@@ -273,9 +270,13 @@ impl PySim {
     /// Env steps a blade at the commanded speed needs to cross the lane.
     #[getter]
     fn lane_steps(&self) -> usize {
-        let c = &self.task.config;
-        ((c.lane_end_x_m - c.lane_start_x_m) / (c.speed_m_s * self.scene.dt_s * c.frame_skip as f64)).ceil()
-            as usize
+        self.task.lane_steps()
+    }
+
+    /// The resolved scene (defaults filled in, overrides applied), as nested dicts.
+    #[getter]
+    fn scene_config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        scene_dict(py, &self.scene)
     }
 
     /// The scene's name.
@@ -292,6 +293,11 @@ impl PySim {
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
         Ok(numpy::PyArray2::from_owned_array(py, arr))
     }
+}
+
+/// A float of an info (0 when absent: the reward terms are always present).
+fn info_float(info: &Info, key: &str) -> f64 {
+    info.get_float(key).unwrap_or(0.0)
 }
 
 /// `n` observations of `len` values, row-major, as an (n, len) float32 array.
@@ -354,13 +360,18 @@ impl PySimBatch {
         guarded(py, "reset_some", || batch.reset_some(&indices, &seeds))?.map_err(|e| errors::to_py(py, e))
     }
 
-    /// Steps every episode under its row of `actions` (N, 2), in parallel. Returns
-    /// (observations (N, L) float32, rewards (N,), terminated (N,), info: dict of arrays).
+    /// Steps every episode under its row of `actions` (N, 2), in parallel; sub-env `i`
+    /// is reset with seed `resets[i]` instead when that is not None (the vector env's
+    /// autoreset: its action is ignored). Returns (observations (N, L) float32, rewards
+    /// (N,), terminated (N,), info: a dict of per-sub-env arrays with every key of the
+    /// single env's info, fresh after a reset).
+    #[pyo3(signature = (actions, resets = None))]
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
+        resets: Option<Vec<Option<u64>>>,
     ) -> PyResult<(
         Bound<'py, PyArray2<f32>>,
         Bound<'py, PyArray1<f64>>,
@@ -384,31 +395,34 @@ impl PySimBatch {
                 format!("actions: expected finite values, got {v}"),
             ));
         }
+        let resets = resets.unwrap_or_else(|| vec![None; n]);
+        if resets.len() != n {
+            let got = format!("{} entries", resets.len());
+            return Err(errors::to_py(
+                py,
+                SimError::invalid("resets", &format!("{n} entries (a seed or None)"), got),
+            ));
+        }
         let acts: Vec<[f64; 2]> = a.outer_iter().map(|r| [r[0], r[1]]).collect();
         let len = self.batch.tasks[0].observation_len();
         let mut obs = vec![0.0; n * len];
         let batch = &mut self.batch;
-        let infos = guarded(py, "step", || batch.step(&acts, &mut obs))?;
-        let d = PyDict::new(py);
-        let col = |f: &dyn Fn(&StepInfo) -> f64| PyArray1::from_vec(py, infos.iter().map(f).collect());
-        d.set_item("reward_progress", col(&|s| s.reward.progress))?;
-        d.set_item("reward_stall", col(&|s| s.reward.stall))?;
-        d.set_item("reward_effort", col(&|s| s.reward.effort))?;
-        d.set_item("volume_error_m3", col(&|s| s.volume_error))?;
-        d.set_item("rms_error_m", col(&|s| s.rms_error))?;
-        d.set_item("speed_m_s", col(&|s| s.speed))?;
-        let ledgers: Vec<_> = infos.iter().map(|s| s.ledger).collect();
-        d.set_item(
-            "soil_solid_volume_m3",
-            PyArray1::from_vec(py, ledgers.iter().map(|l| l.grid + l.pile + l.particles).collect()),
-        )?;
-        d.set_item(
-            "spilled_solid_volume_m3",
-            PyArray1::from_vec(py, ledgers.iter().map(|l| l.spilled).collect()),
-        )?;
-        let rewards = PyArray1::from_vec(py, infos.iter().map(|s| s.reward.total()).collect());
-        let terminated = PyArray1::from_vec(py, infos.iter().map(|s| s.terminated).collect());
-        Ok((rows_f32(py, n, len, obs)?, rewards, terminated, d))
+        let infos = guarded(py, "step", || batch.step(&acts, &resets, &mut obs))?
+            .map_err(|e| errors::to_py(py, e))?;
+        let rewards = infos.iter().map(|i| {
+            info_float(i, "reward_progress") + info_float(i, "reward_stall") + info_float(i, "reward_effort")
+        });
+        let rewards = PyArray1::from_vec(py, rewards.collect());
+        let terminated = PyArray1::from_vec(
+            py,
+            self.batch.tasks.iter().zip(&resets).map(|(t, r)| r.is_none() && t.last().terminated).collect(),
+        );
+        Ok((rows_f32(py, n, len, obs)?, rewards, terminated, info_columns(py, &infos)?))
+    }
+
+    /// Every sub-env's info now, as `step` returns it.
+    fn infos<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        info_columns(py, &self.batch.infos())
     }
 
     /// The observations now, (N, L) float32.

@@ -26,187 +26,18 @@
 
 pub mod hash;
 
-use serde::{Deserialize, Serialize};
-
+use crate::config::{Cull, ParticlesConfig};
 use crate::rng::Rng;
 use crate::soil::state::GRAVITY;
+use crate::soil::SceneMaterial;
 use crate::terrain::grid::{CellRect, Grid};
-use crate::tool::blade::BladePose;
-use crate::world::SceneMaterial;
+use crate::tool::blade::{Blade, BladePose};
+use crate::tool::surcharge::Surcharge;
 use hash::SpatialHash;
 
 /// Packing fraction of the particles' random loose packing: a particle stands for
 /// `4/3 pi r^3 / PACKING` of bulk soil.
 pub const PACKING: f64 = 0.6;
-
-/// Which particles go first when the count is over the limit.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Cull {
-    /// The oldest particles merge first.
-    #[default]
-    Oldest,
-    /// The slowest particles merge first.
-    Slowest,
-}
-
-/// The scene's `[particles]` table: on when present.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ParticlesConfig {
-    /// Particle radius, m.
-    #[serde(default = "d_radius")]
-    pub radius_m: f64,
-    /// Solver substeps per physics step.
-    #[serde(default = "d_substeps")]
-    pub substeps: usize,
-    /// Gauss-Seidel passes per substep (after the stabilising pass).
-    #[serde(default = "d_iterations")]
-    pub iterations: usize,
-    /// Most particles alive; above it the extra ones merge into the grid (never deleted).
-    #[serde(default = "d_max")]
-    pub max_particles: usize,
-    /// Which merge first at the limit: "oldest" or "slowest".
-    #[serde(default)]
-    pub cull: Cull,
-    /// A particle is at rest below this speed, m/s.
-    #[serde(default = "d_merge_speed")]
-    pub merge_speed_m_s: f64,
-    /// ... and merges into the grid after resting on it this long, s.
-    #[serde(default = "d_merge_age")]
-    pub merge_age_s: f64,
-    /// Merging on (off: particles stay particles, e.g. to watch the surcharge).
-    #[serde(default = "d_true")]
-    pub merge: bool,
-    /// Linear velocity damping, 1/s.
-    #[serde(default = "d_damping")]
-    pub damping_per_s: f64,
-    /// Speed limit, m/s (a safety net; contacts alone keep speeds far below it).
-    #[serde(default = "d_max_speed")]
-    pub max_speed_m_s: f64,
-    /// Cohesion acts across gaps up to this fraction of the diameter.
-    #[serde(default = "d_cohesion_range")]
-    pub cohesion_range: f64,
-    /// Overlaps are pushed apart no faster than this, m/s (PhysX's max depenetration
-    /// velocity): spawning into a crowd does not blow it apart.
-    #[serde(default = "d_separation")]
-    pub max_separation_speed_m_s: f64,
-    /// Contact friction is this times tan(phi) at the loose void ratio. Particles here do
-    /// not roll, so bare tan(phi) at every contact piles them far steeper than the soil's
-    /// angle of repose (48 deg for sand at 1); 0.2 puts a poured sand pile at its 33 deg.
-    #[serde(default = "d_friction_scale")]
-    pub friction_scale: f64,
-    /// Particles slower than this stay put (sleep), m/s.
-    #[serde(default = "d_sleep")]
-    pub sleep_speed_m_s: f64,
-}
-
-fn d_radius() -> f64 {
-    0.025
-}
-fn d_substeps() -> usize {
-    2
-}
-fn d_iterations() -> usize {
-    2
-}
-fn d_max() -> usize {
-    20_000
-}
-fn d_merge_speed() -> f64 {
-    0.05
-}
-fn d_merge_age() -> f64 {
-    0.5
-}
-fn d_true() -> bool {
-    true
-}
-fn d_damping() -> f64 {
-    1.0
-}
-fn d_max_speed() -> f64 {
-    10.0
-}
-fn d_cohesion_range() -> f64 {
-    0.1
-}
-fn d_separation() -> f64 {
-    0.5
-}
-fn d_friction_scale() -> f64 {
-    0.2
-}
-fn d_sleep() -> f64 {
-    0.02
-}
-
-impl Default for ParticlesConfig {
-    fn default() -> Self {
-        Self {
-            radius_m: d_radius(),
-            substeps: d_substeps(),
-            iterations: d_iterations(),
-            max_particles: d_max(),
-            cull: Cull::default(),
-            merge_speed_m_s: d_merge_speed(),
-            merge_age_s: d_merge_age(),
-            merge: true,
-            damping_per_s: d_damping(),
-            max_speed_m_s: d_max_speed(),
-            cohesion_range: d_cohesion_range(),
-            max_separation_speed_m_s: d_separation(),
-            sleep_speed_m_s: d_sleep(),
-            friction_scale: d_friction_scale(),
-        }
-    }
-}
-
-impl ParticlesConfig {
-    /// Checks every value; the error is (field, what was expected and what arrived).
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let bad = |f: &str, m: String| Err((format!("particles.{f}"), m));
-        if !(self.radius_m > 1e-3 && self.radius_m <= 1.0) {
-            return bad("radius_m", format!("expected a radius in (0.001, 1] m, got {}", self.radius_m));
-        }
-        if !(1..=64).contains(&self.substeps) {
-            return bad("substeps", format!("expected 1 to 64, got {}", self.substeps));
-        }
-        if !(1..=64).contains(&self.iterations) {
-            return bad("iterations", format!("expected 1 to 64, got {}", self.iterations));
-        }
-        if self.max_particles == 0 || self.max_particles > 10_000_000 {
-            return bad("max_particles", format!("expected 1 to 1e7, got {}", self.max_particles));
-        }
-        for (f, v) in [
-            ("merge_speed_m_s", self.merge_speed_m_s),
-            ("merge_age_s", self.merge_age_s),
-            ("damping_per_s", self.damping_per_s),
-            ("cohesion_range", self.cohesion_range),
-            ("sleep_speed_m_s", self.sleep_speed_m_s),
-            ("friction_scale", self.friction_scale),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(f, format!("expected a finite value >= 0, got {v}"));
-            }
-        }
-        if !(self.cohesion_range <= 1.0) {
-            return bad(
-                "cohesion_range",
-                format!("expected a fraction in [0, 1], got {}", self.cohesion_range),
-            );
-        }
-        for (f, v) in [
-            ("max_speed_m_s", self.max_speed_m_s),
-            ("max_separation_speed_m_s", self.max_separation_speed_m_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(f, format!("expected a finite value > 0, got {v}"));
-            }
-        }
-        Ok(())
-    }
-}
 
 /// Per-material particle constants.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -239,6 +70,11 @@ pub struct BladeBox {
 }
 
 impl BladeBox {
+    /// The plate of `blade` that the particles collide with, at `pose`.
+    pub fn of(blade: &Blade, pose: &BladePose) -> Self {
+        Self { pose: *pose, height: blade.height, width: blade.width, thickness: blade.thickness }
+    }
+
     fn frame(&self) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]) {
         let p = &self.pose;
         let f = p.forward();
@@ -262,13 +98,6 @@ impl BladeBox {
             },
             ..*b
         }
-    }
-}
-
-impl crate::tool::blade::Blade {
-    /// The plate the particles collide with, at `pose`.
-    pub fn particle_box(&self, pose: &BladePose) -> BladeBox {
-        BladeBox { pose: *pose, height: self.height, width: self.width, thickness: self.thickness }
     }
 }
 
@@ -508,22 +337,6 @@ impl Particles {
             let k = ((across / w_s) as usize).min(self.slices - 1);
             self.q_bins[k * Q_BINS + bin] += s * self.materials[m as usize].unit_weight;
         }
-    }
-
-    /// Surcharge `Q` of slice `k`, N per m of width: the weight of the particles within
-    /// `l1` m ahead of the edge (the FEE wedge's top), from [`Particles::update_surcharge`].
-    pub fn surcharge(&self, k: usize, l1: f64) -> f64 {
-        if !(l1 > 0.0) || k >= self.slices {
-            return 0.0;
-        }
-        let x = l1 / self.q_bin;
-        let full = (x as usize).min(Q_BINS);
-        let bins = &self.q_bins[k * Q_BINS..(k + 1) * Q_BINS];
-        let mut w: f64 = bins[..full].iter().sum();
-        if full < Q_BINS {
-            w += bins[full] * (x - full as f64);
-        }
-        w / self.q_slice_width
     }
 
     /// One physics step of `dt` s: the particles move against the grid and the blade
@@ -960,6 +773,24 @@ fn deposit_bilinear(grid: &mut Grid, x: f64, y: f64, solid: f64, m: u16, e: f64)
         changed = changed.union(&CellRect { ix0: cx, ix1: cx + 1, iy0: cy, iy1: cy + 1 });
     }
     (off_grid, changed)
+}
+
+impl Surcharge for Particles {
+    /// Surcharge `Q` of slice `k`, N per m of width: the weight of the particles within
+    /// `l1` m ahead of the edge (the FEE wedge's top), from [`Particles::update_surcharge`].
+    fn surcharge(&self, k: usize, l1: f64) -> f64 {
+        if !(l1 > 0.0) || k >= self.slices {
+            return 0.0;
+        }
+        let x = l1 / self.q_bin;
+        let full = (x as usize).min(Q_BINS);
+        let bins = &self.q_bins[k * Q_BINS..(k + 1) * Q_BINS];
+        let mut w: f64 = bins[..full].iter().sum();
+        if full < Q_BINS {
+            w += bins[full] * (x - full as f64);
+        }
+        w / self.q_slice_width
+    }
 }
 
 #[cfg(test)]

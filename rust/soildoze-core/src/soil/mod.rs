@@ -2,9 +2,11 @@
 
 pub mod fee;
 pub mod material;
+pub mod scene_material;
 pub mod state;
 pub mod table;
 
 pub use fee::{fee, FailureWedge, FeeHeuristics, FeeInput, FeeOutput, ForceFilter, SingularFallback};
 pub use material::{SoilMaterial, SoilProperties};
+pub use scene_material::SceneMaterial;
 pub use table::PiecewiseLinear;

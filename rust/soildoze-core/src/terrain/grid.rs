@@ -174,6 +174,12 @@ impl Grid {
         &self.surface
     }
 
+    /// Bedrock elevation under world (x, y), m; minus infinity off the grid (nothing
+    /// stops a tool there).
+    pub fn bedrock_at(&self, x: f64, y: f64) -> f64 {
+        self.cell_at(x, y).map_or(f64::NEG_INFINITY, |(ix, iy)| self.bedrock()[self.index(ix, iy)])
+    }
+
     /// Bedrock heights, row-major.
     pub fn bedrock(&self) -> &[f64] {
         &self.bedrock

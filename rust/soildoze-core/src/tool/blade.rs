@@ -3,12 +3,11 @@
 //! (alpha, rho, d), the surcharge `Q` taken from the pile, the FEE evaluated with the
 //! material's heuristics and filtered; the slices sum to one wrench.
 
-use crate::particles::Particles;
 use crate::soil::fee::{failure_wedge, fee_at, smooth_tool_friction, FeeInput, ForceFilter};
+use crate::soil::SceneMaterial;
 use crate::terrain::grid::Grid;
 use crate::terrain::profile::{fit_line, ProfileSampling};
-use crate::tool::pile::{section_over, section_shape, Pile};
-use crate::world::SceneMaterial;
+use crate::tool::surcharge::Surcharge;
 
 /// Where the blade is: its cutting edge's centre, heading and face angle.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -77,6 +76,21 @@ pub struct SliceState {
     last_xy: [f64; 2],
     /// What the slice saw.
     pub diag: SliceDiag,
+}
+
+/// The FEE of the slices in contact (depth > 0) in the last step, summed or averaged.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ContactSummary {
+    /// Slices in contact.
+    pub slices: usize,
+    /// The FEE terms (gamma, c, q, c_a) times the slice width, summed, N.
+    pub terms: [f64; 4],
+    /// Mean depth, m.
+    pub depth: f64,
+    /// Mean failure angle, rad.
+    pub beta: f64,
+    /// Mean surcharge, N/m.
+    pub surcharge: f64,
 }
 
 /// Sampling options of the FEE (scene `[fee]`).
@@ -156,6 +170,22 @@ impl Blade {
         [pose.edge[0] + o * l[0], pose.edge[1] + o * l[1]]
     }
 
+    /// The FEE of the slices in contact in the last step (all zero out of contact).
+    pub fn contact(&self) -> ContactSummary {
+        let w_s = self.slice_width();
+        let cutting = || self.slices.iter().filter(|k| k.diag.depth > 0.0).map(|k| &k.diag);
+        let n = cutting().count();
+        let mean =
+            |f: fn(&SliceDiag) -> f64| if n == 0 { 0.0 } else { cutting().map(f).sum::<f64>() / n as f64 };
+        ContactSummary {
+            slices: n,
+            terms: std::array::from_fn(|j| cutting().map(|g| g.terms[j] * w_s).sum()),
+            depth: mean(|g| g.depth),
+            beta: mean(|g| g.beta),
+            surcharge: mean(|g| g.surcharge),
+        }
+    }
+
     /// Forgets the filters and the last forces (a new run).
     pub fn reset(&mut self) {
         for s in &mut self.slices {
@@ -177,8 +207,7 @@ impl Blade {
         velocity: [f64; 3],
         grid: &Grid,
         materials: &[SceneMaterial],
-        pile: &Pile,
-        particles: Option<&Particles>,
+        surcharge: &dyn Surcharge,
     ) -> BladeWrench {
         let f = pose.forward();
         let lat = pose.lateral();
@@ -205,7 +234,7 @@ impl Blade {
                     velocity[2],
                     grid,
                     materials,
-                    (pile, particles),
+                    surcharge,
                     w_s,
                     step,
                 );
@@ -238,7 +267,7 @@ impl Blade {
         v_up: f64,
         grid: &Grid,
         materials: &[SceneMaterial],
-        (pile, particles): (&Pile, Option<&Particles>),
+        surcharge_of: &dyn Surcharge,
         w_s: f64,
         step: u64,
     ) {
@@ -282,11 +311,7 @@ impl Blade {
         let wedge = failure_wedge(rho, alpha, phi, delta);
         // Q: the pile's weight over the wedge's top, L1 = d (cot rho + cot beta).
         let l1 = wedge.map_or(0.0, |w| depth.max(0.0) * (1.0 / rho.tan() + 1.0 / w.beta.tan()));
-        let q = match particles {
-            // With particles: the weight of the particles over the wedge's top.
-            Some(particles) => particles.surcharge(k, l1),
-            None => pile_surcharge(pile, k, materials, w_s, l1),
-        };
+        let q = surcharge_of.surcharge(k, l1);
         let surcharge = m.heuristics.surcharge_factor * q;
         let input = FeeInput {
             depth,
@@ -322,23 +347,4 @@ impl Blade {
             adhesion,
         };
     }
-}
-
-/// `Q` of slice `k`, N per m of width: the weight of the pile's section over `[0, l1]`
-/// ahead of the edge.
-pub fn pile_surcharge(pile: &Pile, k: usize, materials: &[SceneMaterial], w_s: f64, l1: f64) -> f64 {
-    let solids = pile.slice_solids(k);
-    let total: f64 = solids.iter().sum();
-    if total <= 0.0 || l1 <= 0.0 {
-        return 0.0;
-    }
-    let (mut area, mut weight, mut tan) = (0.0, 0.0, 0.0);
-    for (m, &s) in solids.iter().enumerate() {
-        let mat = &materials[m];
-        area += s * (1.0 + mat.loose_void_ratio) / w_s;
-        weight += s * mat.solid_unit_weight / w_s;
-        tan += s * mat.tan_repose;
-    }
-    let (h, b) = section_shape(area, tan / total);
-    weight * section_over(h, b, l1) / area
 }

@@ -2,6 +2,8 @@
 
 pub mod blade;
 pub mod pile;
+pub mod surcharge;
 
 pub use blade::{Blade, BladePose, BladeWrench, SliceState};
-pub use pile::Pile;
+pub use pile::{Pile, PileSection};
+pub use surcharge::{PileSurcharge, Surcharge};

@@ -7,6 +7,23 @@
 //! its free side at the angle of repose: a bulk section `A` stands `h = sqrt(2 A tan
 //! theta)` high and reaches `b = h / tan theta` ahead.
 
+use crate::soil::SceneMaterial;
+
+/// The pile's cross-section in front of one slice.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PileSection {
+    /// Bulk (loose) section, m^2.
+    pub area: f64,
+    /// Weight per unit width, N/m.
+    pub weight: f64,
+    /// Solid-weighted mean tan(angle of repose).
+    pub tan_repose: f64,
+    /// Height against the blade, m ([`section_shape`]).
+    pub height: f64,
+    /// Reach ahead of the blade, m.
+    pub reach: f64,
+}
+
 /// Per-slice, per-material solid volumes, m^3.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Pile {
@@ -43,6 +60,31 @@ impl Pile {
     /// Total solid volume of `slice`, m^3.
     pub fn slice_total(&self, slice: usize) -> f64 {
         self.slice_solids(slice).iter().sum()
+    }
+
+    /// The section in front of `slice` (of width `slice_width` m) with the materials'
+    /// loose void ratios, weights and repose; `None` when the slice holds no soil.
+    pub fn section(
+        &self,
+        slice: usize,
+        materials: &[SceneMaterial],
+        slice_width: f64,
+    ) -> Option<PileSection> {
+        let solids = self.slice_solids(slice);
+        let total: f64 = solids.iter().sum();
+        if total <= 0.0 {
+            return None;
+        }
+        let (mut area, mut weight, mut tan) = (0.0, 0.0, 0.0);
+        for (m, &s) in solids.iter().enumerate() {
+            let mat = &materials[m];
+            area += s * (1.0 + mat.loose_void_ratio) / slice_width;
+            weight += s * mat.solid_unit_weight / slice_width;
+            tan += s * mat.tan_repose;
+        }
+        let tan_repose = tan / total;
+        let (height, reach) = section_shape(area, tan_repose);
+        Some(PileSection { area, weight, tan_repose, height, reach })
     }
 
     /// Total solid volume of the pile, m^3 (its share of the soil ledger).

@@ -1,8 +1,9 @@
 //! A scene with a machine: the soil world and the compact track loader stepped together.
 
+use crate::config::CtlConfig;
+use crate::config::Scene;
 use crate::error::{SimError, SimResult};
-use crate::scene::Scene;
-use crate::vehicle::ctl::{Ctl, CtlCommand, CtlConfig};
+use crate::vehicle::ctl::{Ctl, CtlCommand};
 use crate::world::{SoilWorld, StepReport};
 
 /// The soil world and its machine.

@@ -3,8 +3,8 @@
 //! blade stalls the machine. `cargo run --release -p soildoze-core --example tractive`
 //! prints both as tables.
 
+use crate::config::Scene;
 use crate::error::SimResult;
-use crate::scene::Scene;
 use crate::vehicle::{CtlCommand, MachineWorld};
 
 /// A level 30 m strip of `soil` (a preset name or a material file) with the machine at

@@ -11,7 +11,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::assets;
 use crate::error::{SimError, SimResult};
-use crate::soil::SoilMaterial;
 
 /// The grid: extent, resolution and bedrock.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -205,7 +204,7 @@ pub struct Scene {
     /// Grid extent and resolution.
     pub grid: GridConfig,
     /// Procedural terrain of the surface.
-    pub terrain: crate::terrain::procgen::TerrainSpec,
+    pub terrain: crate::config::TerrainSpec,
     /// Soil strata.
     pub soil: SoilConfig,
     /// The blade.
@@ -223,13 +222,13 @@ pub struct Scene {
     pub compaction: Option<CompactionConfig>,
     /// Soil particles, on when present: carved soil becomes particles instead of the pile.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub particles: Option<crate::particles::ParticlesConfig>,
+    pub particles: Option<crate::config::ParticlesConfig>,
     /// The machine, when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vehicle: Option<VehicleSceneConfig>,
     /// The grading task (`SoilDoze-v0`), when the scene is one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub task: Option<crate::task::TaskConfig>,
+    pub task: Option<crate::config::TaskConfig>,
 }
 
 /// An override's value, as Python or a command line gives it.
@@ -458,24 +457,20 @@ impl Scene {
         Ok(())
     }
 
-    /// The soil materials of the strata, in order, loaded from presets or files (a
-    /// relative path is taken from `base_dir`, the scene file's folder, when given).
-    pub fn materials(&self, base_dir: Option<&std::path::Path>) -> SimResult<Vec<SoilMaterial>> {
-        self.soil
-            .layers
-            .iter()
-            .map(|l| {
-                if SoilMaterial::preset_names().contains(&l.material.to_ascii_lowercase().as_str()) {
-                    SoilMaterial::preset(&l.material)
-                } else {
-                    let path = match base_dir {
-                        Some(dir) if std::path::Path::new(&l.material).is_relative() => dir.join(&l.material),
-                        _ => std::path::PathBuf::from(&l.material),
-                    };
-                    SoilMaterial::from_file(&path.to_string_lossy())
-                }
-            })
-            .collect()
+    /// Puts `material` (a preset name or a material file) in every stratum.
+    pub fn replace_soil(&mut self, material: &str) {
+        for l in &mut self.soil.layers {
+            l.material = material.to_owned();
+        }
+    }
+
+    /// The scene as a TOML table (every key, defaults filled in, overrides applied).
+    pub fn to_table(&self) -> SimResult<toml::Table> {
+        toml::Table::try_from(self).map_err(|e| SimError::Scene {
+            source_name: self.name.clone(),
+            field: "scene".into(),
+            message: e.to_string(),
+        })
     }
 
     /// Number of cells `(nx, ny)`.

@@ -5,9 +5,10 @@
 
 use rayon::prelude::*;
 
+use crate::config::Scene;
+use crate::env::task::GradingTask;
 use crate::error::{SimError, SimResult};
-use crate::scene::Scene;
-use crate::task::{GradingTask, StepInfo};
+use crate::info::Info;
 
 /// N grading episodes of one scene.
 pub struct TaskBatch {
@@ -113,23 +114,52 @@ impl TaskBatch {
         Ok(())
     }
 
-    /// Steps episode `i` under `actions[i]`, all in parallel; writes each observation into
-    /// its row of `obs` (row-major, `n x observation_len`).
-    pub fn step(&mut self, actions: &[[f64; 2]], obs: &mut [f64]) -> Vec<StepInfo> {
+    /// Steps episode `i` under `actions[i]`, or resets it with seed `resets[i]` when that
+    /// is given (the vector env's autoreset: the step's action is ignored), all in
+    /// parallel; writes each observation into its row of `obs` (row-major,
+    /// `n x observation_len`) and returns each episode's info, fresh after a reset.
+    pub fn step(
+        &mut self,
+        actions: &[[f64; 2]],
+        resets: &[Option<u64>],
+        obs: &mut [f64],
+    ) -> SimResult<Vec<Info>> {
+        let n = self.tasks.len();
+        if actions.len() != n || resets.len() != n {
+            let got = format!("{} actions and {} resets", actions.len(), resets.len());
+            return Err(SimError::invalid("actions", &format!("{n} actions and {n} resets"), got));
+        }
         let len = self.tasks.first().map_or(0, GradingTask::observation_len);
+        let (scene, base) = (&self.scene, self.base_dir.as_deref());
         let tasks = &mut self.tasks;
-        self.pool.install(|| {
+        let infos = self.pool.install(|| {
             tasks
                 .par_iter_mut()
-                .zip(actions.par_iter())
+                .zip(actions.par_iter().zip(resets.par_iter()))
                 .zip(obs.par_chunks_mut(len))
-                .map(|((t, a), out)| {
-                    let info = t.step(*a);
+                .map(|((t, (a, reset)), out)| {
+                    match reset {
+                        Some(seed) => *t = GradingTask::new(scene, *seed, base)?,
+                        None => {
+                            t.step(*a);
+                        }
+                    }
                     t.observe(out);
-                    info
+                    Ok(t.info())
                 })
-                .collect()
-        })
+                .collect::<SimResult<Vec<Info>>>()
+        })?;
+        for (seed, reset) in self.seeds.iter_mut().zip(resets) {
+            if let Some(s) = reset {
+                *seed = *s;
+            }
+        }
+        Ok(infos)
+    }
+
+    /// Every episode's info now.
+    pub fn infos(&self) -> Vec<Info> {
+        self.tasks.iter().map(GradingTask::info).collect()
     }
 
     /// Writes every observation into `obs`.

@@ -20,12 +20,14 @@
 //! once, then per pixel along x), colours come from 256-entry tables and shading is fixed
 //! point; the per-row work arrays are allocated once per frame and [`render_top_down_into`]
 //! reuses a frame's buffer, so nothing is allocated per pixel. On the shared 2-core machine
-//! (`cargo bench -p soildoze-core --bench render`) a 160x120 frame of a 40 m x 8 m lane
+//! (`cargo bench -p soildoze-render --bench render`) a 160x120 frame of a 40 m x 8 m lane
 //! takes about 0.5-1 ms and a 400x300 frame 2-4 ms: more than one physics step, so render
 //! on demand (videos), not every step of training.
 
-use crate::terrain::Grid;
-use crate::{SimError, SimResult};
+#![warn(missing_docs)]
+
+use soildoze_core::terrain::Grid;
+use soildoze_core::{SimError, SimResult};
 
 /// Largest frame side, px: far above any video's, low enough that a typo cannot ask for
 /// gigabytes.
@@ -768,7 +770,7 @@ fn draw_segment(frame: &mut Frame, s: &Segment, px: &PixelMap) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::terrain::Layer;
+    use soildoze_core::terrain::Layer;
 
     /// A grid whose surface is `f(x, y)` on bedrock 1 m below its lowest point.
     fn grid_of(nx: usize, ny: usize, cell: f64, f: impl Fn(f64, f64) -> f64) -> Grid {

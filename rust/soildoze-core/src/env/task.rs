@@ -13,73 +13,31 @@
 
 use std::ops::Range;
 
-use serde::{Deserialize, Serialize};
-
+use crate::config::Scene;
+use crate::config::{CtlConfig, TaskConfig};
 use crate::error::{SimError, SimResult};
-use crate::scene::Scene;
 use crate::terrain::grid::sum_map;
 use crate::tool::blade::BladePose;
-use crate::vehicle::{Ctl, CtlCommand, CtlConfig};
+use crate::vehicle::{Carrier, Loader, PointMass};
 use crate::world::{Ledger, SoilWorld};
-
-/// `[task]` of a scene: the grading lane, the carrier and the reward.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TaskConfig {
-    /// Height of the target grade, m (a level plane).
-    pub target_height_m: f64,
-    /// Lane: where the blade starts and where the episode ends (edge x), m.
-    pub lane_start_x_m: f64,
-    /// Lane end (edge x), m.
-    pub lane_end_x_m: f64,
-    /// Commanded travel speed, m/s.
-    pub speed_m_s: f64,
-    /// Physics steps per env step.
-    pub frame_skip: usize,
-    /// Carrier mass, kg (a 4-tonne compact track loader).
-    pub mass_kg: f64,
-    /// Largest drawbar pull, N (about 0.75 of its weight on firm soil).
-    pub max_drawbar_pull_n: f64,
-    /// Largest lift rate of the cutting edge, m/s.
-    pub max_lift_rate_m_s: f64,
-    /// Largest pitch rate, rad/s.
-    pub max_pitch_rate_rad_s: f64,
-    /// Pitch travel about the scene's face angle, rad.
-    pub pitch_limit_rad: f64,
-    /// Largest force the lift cylinders hold against the soil's push, N.
-    pub max_lift_force_n: f64,
-    /// Highest edge above the ground at the start, m.
-    pub max_edge_height_m: f64,
-    /// Start: edge height above the ground, m.
-    pub start_edge_height_m: f64,
-    /// A step whose speed is below this share of the commanded one stalls.
-    pub stall_speed_fraction: f64,
-    /// Env steps of stall in a row that end the episode.
-    pub stall_steps: usize,
-    /// Reward per step of stall.
-    pub stall_penalty: f64,
-    /// Reward per unit squared action (effort).
-    pub effort_penalty: f64,
-    /// Observation: height map cells ahead of the edge and across, and their spacing, m.
-    pub map_ahead: usize,
-    /// Cells across.
-    pub map_across: usize,
-    /// Spacing along travel, m.
-    pub map_spacing_m: f64,
-    /// How far behind the edge the map starts, m.
-    pub map_behind_m: f64,
-    /// Presets (or material files) from which each episode draws, by its seed, the soil
-    /// of every stratum; empty keeps the scene's strata. An override may give the list
-    /// as one comma-separated string (`random_soils="sand,clay"`).
-    #[serde(default)]
-    pub random_soils: Vec<String>,
-}
-
-/// How far the machine's grade-hold target may lead the edge, m.
-const HOLD_SLACK_M: f64 = 0.05;
 
 /// Length of the proprioception vector (see [`GradingTask::observe`]).
 pub const PROPRIO_LEN: usize = 10;
+
+/// The proprioception's entries, in their order at the observation's end (units in the
+/// names; `_ratio` entries are over the commanded speed or the drawbar pull).
+pub const PROPRIO_NAMES: [&str; PROPRIO_LEN] = [
+    "edge_above_ground_m",
+    "edge_above_target_m",
+    "pitch_rad",
+    "lift_rate_m_s",
+    "pitch_rate_rad_s",
+    "speed_ratio",
+    "resistance_ratio",
+    "force_x_ratio",
+    "force_z_ratio",
+    "track_slip",
+];
 
 /// Elevations in the observation are clipped to +- this, m.
 pub const MAP_CLIP_M: f64 = 2.0;
@@ -135,20 +93,12 @@ pub struct GradingTask {
     lane: Vec<Range<usize>>,
     /// Cells in the lane.
     lane_cells: usize,
-    edge: [f64; 3],
-    pitch: f64,
-    speed: f64,
-    rates: [f64; 2],
+    /// What carries the blade: the scene's vehicle or the point mass.
+    carrier: Box<dyn Carrier>,
     stall_run: usize,
     initial_error: f64,
     error: f64,
     last: StepInfo,
-    dt: f64,
-    /// The compact track loader, when the scene has a `[vehicle]`; the point-mass carrier
-    /// (`edge`, `pitch`, `speed`, `rates`) otherwise.
-    machine: Option<Box<Ctl>>,
-    /// The machine's grade-hold target: the edge's elevation, m.
-    hold_z: f64,
 }
 
 impl GradingTask {
@@ -167,9 +117,7 @@ impl GradingTask {
             let mut rng = crate::rng::Rng::new(seed).fork(0x50_11);
             let pick = (rng.next_u64() % config.random_soils.len() as u64) as usize;
             let mut scene = scene.clone();
-            for layer in &mut scene.soil.layers {
-                layer.material = config.random_soils[pick].clone();
-            }
+            scene.replace_soil(&config.random_soils[pick]);
             SoilWorld::new(&scene, seed, base_dir)?
         };
         let g = &world.grid;
@@ -195,96 +143,42 @@ impl GradingTask {
             });
         }
         let x0 = config.lane_start_x_m;
-        let z0 = world.grid.sample(x0, 0.0) + config.start_edge_height_m;
-        let machine = match &scene.vehicle {
-            Some(v) => Some(Box::new(Self::place_machine(
-                CtlConfig::load(&v.model)?,
-                &world,
-                x0,
-                config.start_edge_height_m,
-                scene.dt_s,
-            ))),
-            None => None,
+        let carrier: Box<dyn Carrier> = match &scene.vehicle {
+            Some(v) => Box::new(Loader::new(CtlConfig::load(&v.model)?, &config, &world, x0, scene.dt_s)),
+            None => {
+                let z0 = world.grid.sample(x0, 0.0) + config.start_edge_height_m;
+                Box::new(PointMass::new(scene, &config, [x0, 0.0, z0]))
+            }
         };
         let mut task = Self {
-            edge: [x0, 0.0, z0],
-            pitch: 0.0,
-            speed: config.speed_m_s,
-            rates: [0.0; 2],
+            carrier,
             stall_run: 0,
             initial_error: 0.0,
             error: 0.0,
             last: StepInfo::default(),
-            dt: scene.dt_s,
             world,
             config,
             lane,
             lane_cells,
-            machine,
-            hold_z: z0,
         };
-        if let Some(m) = &task.machine {
-            task.speed = m.state.speed;
-            task.edge = m.state.blade_pose.edge;
-            task.hold_z = task.edge[2];
-        }
         let (volume, rms) = task.grade_errors();
         task.error = volume;
         task.initial_error = volume.max(1e-9);
         task.last.volume_error = volume;
         task.last.rms_error = rms;
-        task.last.speed = task.speed;
+        task.last.speed = task.carrier.speed();
         task.last.ledger = task.world.ledger();
         Ok(task)
     }
 
-    /// The machine heading +x with its blade's edge at `edge_x` and `height` m above the
-    /// ground there, at rest.
-    fn place_machine(cfg: CtlConfig, world: &SoilWorld, edge_x: f64, height: f64, dt: f64) -> Ctl {
-        let above = |c: &Ctl| {
-            let e = c.blade_pose().edge;
-            e[2] - world.grid.sample(e[0], e[1]) - height
-        };
-        let mut x = edge_x;
-        let mut ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
-        // The edge's reach and height both change with the lift angle: alternate a
-        // bisection of the angle for the height with a shift of the machine for the reach.
-        for _ in 0..4 {
-            x -= ctl.blade_pose().edge[0] - edge_x;
-            let lift = ctl.state.lift;
-            ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
-            ctl.set_arms(world, lift, 0.0);
-            let [lo, hi] = ctl.config.arm.limits_rad;
-            let (mut a, mut b) = (lo, hi);
-            for _ in 0..50 {
-                let mid = 0.5 * (a + b);
-                ctl.set_arms(world, mid, 0.0);
-                if above(&ctl) < 0.0 {
-                    a = mid;
-                } else {
-                    b = mid;
-                }
-            }
-            ctl.set_arms(world, 0.5 * (a + b), 0.0);
-        }
-        ctl
-    }
-
-    /// The machine, when the scene has one.
-    pub fn machine(&self) -> Option<&Ctl> {
-        self.machine.as_deref()
+    /// The blade's carrier.
+    pub fn carrier(&self) -> &dyn Carrier {
+        self.carrier.as_ref()
     }
 
     /// The blade's pose now.
     pub fn pose(&self) -> BladePose {
-        if let Some(m) = &self.machine {
-            return m.blade_pose();
-        }
-        BladePose {
-            edge: self.edge,
-            yaw: 0.0,
-            angle: self.world.scene.blade.angle_deg.to_radians() + self.pitch,
-        }
+        self.carrier.pose()
     }
 
     /// Volume error to the target over the lane (m^3, `sum |h - target| dA`) and RMS
@@ -314,73 +208,12 @@ impl GradingTask {
     pub fn step(&mut self, action: [f64; 2]) -> StepInfo {
         let a = action.map(|v| if v.is_finite() { v.clamp(-1.0, 1.0) } else { 0.0 });
         let c = &self.config;
-        let dt = self.dt;
         let mut stalled_steps = 0;
         let mut force = [0.0; 3];
-        if let Some(m) = self.machine.as_deref_mut() {
-            let belt = c.speed_m_s / m.config.tracks.max_speed_m_s;
-            // Grade hold, as machine-control systems on real dozers do: the lift command
-            // moves a target elevation for the edge (at up to `max_lift_rate_m_s`, no
-            // higher than `max_edge_height_m` above the ground), and the arms servo the
-            // edge onto it at up to their full rate, whatever the chassis does over the
-            // ground. Pitch commands pass to the tilt cylinders within the task's rate.
-            let (p, q) = (m.config.arm.pivot_m, m.config.arm.blade_pivot_m);
-            let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
-            let edge_rate = m.config.arm.max_rate_rad_s * reach;
-            let pitch_scale = (c.max_pitch_rate_rad_s / m.config.blade.pitch_max_rate_rad_s).min(1.0);
-            for _ in 0..c.frame_skip {
-                let e = m.blade_pose().edge;
-                let g = &self.world.grid;
-                let floor =
-                    g.cell_at(e[0], e[1]).map_or(f64::NEG_INFINITY, |(ix, iy)| g.bedrock()[g.index(ix, iy)]);
-                let top = g.sample(e[0], e[1]) + c.max_edge_height_m;
-                self.hold_z = (self.hold_z + a[0] * c.max_lift_rate_m_s * dt).clamp(floor, top.max(floor));
-                let lift = ((self.hold_z - e[2]) / (edge_rate * dt)).clamp(-1.0, 1.0);
-                let cmd = CtlCommand { tracks: [belt; 2], lift, pitch: a[1] * pitch_scale };
-                m.step(&mut self.world, &cmd);
-                // No wind-up: where the arms cannot follow (their stops, a relief valve),
-                // the target stays within reach of the edge.
-                let z = m.blade_pose().edge[2];
-                self.hold_z = self.hold_z.clamp(z - HOLD_SLACK_M, z + HOLD_SLACK_M);
-                force = m.state.blade_force;
-                if m.state.speed < c.stall_speed_fraction * c.speed_m_s {
-                    stalled_steps += 1;
-                }
-            }
-            self.speed = m.state.speed;
-            self.edge = m.state.blade_pose.edge;
-            self.pitch = m.state.pitch;
-            // The edge's vertical speed from the arms' rate over their reach.
-            self.rates = [m.state.rates[0] * reach, m.state.rates[1]];
-        } else {
-            for _ in 0..c.frame_skip {
-                let pose = self.pose();
-                let v = [self.speed, 0.0, self.rates[0]];
-                let report = self.world.step(pose, v);
-                force = report.wrench.force;
-                // Travel: the drawbar pull against the soil's passive resistance (it never
-                // pushes the carrier back), a semi-implicit step that cannot reverse it.
-                let resist = force[0].max(0.0);
-                let accel = (c.max_drawbar_pull_n - resist) / c.mass_kg;
-                self.speed = (self.speed + accel * dt).clamp(0.0, c.speed_m_s);
-                if self.speed < c.stall_speed_fraction * c.speed_m_s {
-                    stalled_steps += 1;
-                }
-                // Lift: the commanded rate, unless the soil pushes the blade up harder than
-                // the cylinders hold (their relief valve); then it yields upwards.
-                let mut lift_rate = a[0] * c.max_lift_rate_m_s;
-                let push = -force[2];
-                if push > c.max_lift_force_n && lift_rate < 0.0 {
-                    lift_rate = c.max_lift_rate_m_s * ((push / c.max_lift_force_n) - 1.0).min(1.0);
-                }
-                let ground = self.world.grid.sample(self.edge[0], self.edge[1]);
-                let bedrock = self.bedrock_at(self.edge[0]);
-                let z = (self.edge[2] + lift_rate * dt).clamp(bedrock, ground + c.max_edge_height_m);
-                let pitch = (self.pitch + a[1] * c.max_pitch_rate_rad_s * dt)
-                    .clamp(-c.pitch_limit_rad, c.pitch_limit_rad);
-                self.rates = [(z - self.edge[2]) / dt, (pitch - self.pitch) / dt];
-                self.edge = [self.edge[0] + self.speed * dt, self.edge[1], z];
-                self.pitch = pitch;
+        for _ in 0..c.frame_skip {
+            force = self.carrier.step(&mut self.world, a[0], a[1]);
+            if self.carrier.speed() < c.stall_speed_fraction * c.speed_m_s {
+                stalled_steps += 1;
             }
         }
         let (error, rms) = self.grade_errors();
@@ -392,23 +225,18 @@ impl GradingTask {
             effort: -c.effort_penalty * (a[0] * a[0] + a[1] * a[1]),
         };
         self.error = error;
-        let terminated = self.edge[0] >= c.lane_end_x_m || self.stall_run >= c.stall_steps;
+        let terminated = self.carrier.edge()[0] >= c.lane_end_x_m || self.stall_run >= c.stall_steps;
         self.last = StepInfo {
             reward,
             terminated,
             stalled,
             blade_force: force,
-            speed: self.speed,
+            speed: self.carrier.speed(),
             volume_error: error,
             rms_error: rms,
             ledger: self.world.ledger(),
         };
         self.last
-    }
-
-    fn bedrock_at(&self, x: f64) -> f64 {
-        let g = &self.world.grid;
-        g.cell_at(x, 0.0).map_or(f64::NEG_INFINITY, |(ix, iy)| g.bedrock()[g.index(ix, iy)])
     }
 
     /// Length of the observation vector: the height map then the proprioception.
@@ -432,8 +260,9 @@ impl GradingTask {
         let t = c.target_height_m;
         let half = 0.5 * self.world.blade.width;
         let clip = |v: f64| v.clamp(-MAP_CLIP_M, MAP_CLIP_M);
+        let edge = self.carrier.edge();
         for i in 0..c.map_ahead {
-            let x = self.edge[0] - c.map_behind_m + i as f64 * c.map_spacing_m;
+            let x = edge[0] - c.map_behind_m + i as f64 * c.map_spacing_m;
             for j in 0..c.map_across {
                 let y = if c.map_across > 1 {
                     -half + 2.0 * half * j as f64 / (c.map_across - 1) as f64
@@ -445,18 +274,19 @@ impl GradingTask {
         }
         let f = self.last.blade_force;
         let p = c.max_drawbar_pull_n;
-        let ground = g.sample(self.edge[0] + 0.1, 0.0);
+        let rates = self.carrier.rates();
+        let ground = g.sample(edge[0] + 0.1, 0.0);
         let proprio = [
-            self.edge[2] - ground,
-            self.edge[2] - t,
-            self.pitch,
-            self.rates[0],
-            self.rates[1],
-            self.speed / c.speed_m_s,
+            edge[2] - ground,
+            edge[2] - t,
+            self.carrier.pitch(),
+            rates[0],
+            rates[1],
+            self.carrier.speed() / c.speed_m_s,
             f[0].max(0.0) / p,
             f[0] / p,
             f[2] / p,
-            self.machine.as_ref().map_or(0.0, |m| 0.5 * (m.state.slip[0] + m.state.slip[1])),
+            self.carrier.mean_slip(),
         ];
         let base = c.map_ahead * c.map_across;
         for (k, v) in proprio.into_iter().enumerate() {
@@ -466,7 +296,14 @@ impl GradingTask {
 
     /// The edge's position, m.
     pub fn edge(&self) -> [f64; 3] {
-        self.edge
+        self.carrier.edge()
+    }
+
+    /// Env steps a blade at the commanded speed needs to cross the lane.
+    pub fn lane_steps(&self) -> usize {
+        let c = &self.config;
+        let step_m = c.speed_m_s * self.world.scene.dt_s * c.frame_skip as f64;
+        ((c.lane_end_x_m - c.lane_start_x_m) / step_m).ceil() as usize
     }
 }
 

@@ -3,12 +3,12 @@
 //! without a target grade, and writes the frames as PNG files. The PNG writer is a few
 //! lines of stored (uncompressed) deflate, so the example needs no dependency.
 //!
-//! `cargo run --release -p soildoze-core --example render_png -- [out_dir]` writes
+//! `cargo run --release -p soildoze-render --example render_png -- [out_dir]` writes
 //! `render_cut_fill.png`, `render_terrain.png` and `render_follow.png` (default: `.`).
 use std::path::Path;
 
-use soildoze_core::render::{render_top_down, Frame, Overlay, Polygon, Segment, Style, View};
 use soildoze_core::terrain::{Grid, Layer};
+use soildoze_render::{render_top_down, Frame, Overlay, Polygon, Segment, Style, View};
 
 /// The lane: 40 m x 8 m at 0.05 m cells, soil 0.3 m thick over bedrock, a trench cut 0.15 m
 /// deep along y = 0 behind the blade (x < 20 m), down to bedrock where the ground dips.

@@ -2,11 +2,10 @@
 //! by depth, horizontal speed and face angle, cuts the soil of a scene; the rig records
 //! the time series of what a soil experiment measures.
 
+use crate::config::Scene;
 use crate::error::{SimError, SimResult};
-use crate::scene::Scene;
 use crate::soil::fee::smooth_tool_friction;
 use crate::tool::blade::BladePose;
-use crate::tool::pile::section_shape;
 use crate::world::{Ledger, SoilWorld};
 
 /// Distances ahead of the cutting edge at which the series sample the terrain, m: 0 to
@@ -326,14 +325,7 @@ impl BladeRig {
         // What a machine's terrain sensor sees ahead: the height map, and the pile on it.
         let f = pose.forward();
         let sections: Vec<(f64, f64)> = (0..slices.len())
-            .map(|k| {
-                let (area, tan) = w.pile_section(k);
-                if area > 0.0 {
-                    section_shape(area, tan)
-                } else {
-                    (0.0, 0.0)
-                }
-            })
+            .map(|k| w.pile_section(k).map_or((0.0, 0.0), |s| (s.height, s.reach)))
             .collect();
         for o in AHEAD_OFFSETS {
             s.ahead_height.push(w.grid.sample(pose.edge[0] + o * f[0], pose.edge[1] + o * f[1]));

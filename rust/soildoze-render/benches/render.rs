@@ -2,11 +2,11 @@
 //! with a target grade, the machine (chassis, two tracks, blade) and 2,000 particles, at
 //! 160x120 and 400x300 px, for the whole lane and for a 16 m view following the machine.
 //!
-//! `cargo bench -p soildoze-core --bench render`.
+//! `cargo bench -p soildoze-render --bench render`.
 use std::time::Instant;
 
-use soildoze_core::render::{render_top_down_into, Frame, Overlay, Polygon, Segment, Style, View};
 use soildoze_core::terrain::{Grid, Layer};
+use soildoze_render::{render_top_down_into, Frame, Overlay, Polygon, Segment, Style, View};
 
 /// Rolling ground with a trench along the lane, on bedrock 1 m below 0.
 fn lane(cell: f64) -> (Grid, Vec<f64>) {

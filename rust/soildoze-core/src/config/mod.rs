@@ -1,0 +1,18 @@
+//! Configuration, the bottom layer: the plain serde structs that scenes, tasks, vehicles
+//! and particles are declared with (`envs/*.toml`), scene loading with overrides, and
+//! their validation. Nothing here simulates; every other layer reads these.
+
+pub mod particles;
+pub mod scene;
+pub mod task;
+pub mod terrain;
+pub mod vehicle;
+
+pub use particles::{Cull, ParticlesConfig};
+pub use scene::{
+    BladeConfig, CompactionConfig, ErosionConfig, FeeConfig, GridConfig, LayerConfig, OverrideValue,
+    PileConfig, Scene, SoilConfig, VehicleSceneConfig,
+};
+pub use task::TaskConfig;
+pub use terrain::{MoundSpec, NoiseSpec, RampSpec, RutSpec, TerrainSpec};
+pub use vehicle::{ArmConfig, ChassisConfig, CtlConfig, TrackConfig, VehicleBladeConfig};

@@ -1,0 +1,172 @@
+//! `[particles]` of a scene: the soil particles' solver and merging settings.
+
+use serde::{Deserialize, Serialize};
+
+/// Which particles go first when the count is over the limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Cull {
+    /// The oldest particles merge first.
+    #[default]
+    Oldest,
+    /// The slowest particles merge first.
+    Slowest,
+}
+
+/// The scene's `[particles]` table: on when present.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticlesConfig {
+    /// Particle radius, m.
+    #[serde(default = "d_radius")]
+    pub radius_m: f64,
+    /// Solver substeps per physics step.
+    #[serde(default = "d_substeps")]
+    pub substeps: usize,
+    /// Gauss-Seidel passes per substep (after the stabilising pass).
+    #[serde(default = "d_iterations")]
+    pub iterations: usize,
+    /// Most particles alive; above it the extra ones merge into the grid (never deleted).
+    #[serde(default = "d_max")]
+    pub max_particles: usize,
+    /// Which merge first at the limit: "oldest" or "slowest".
+    #[serde(default)]
+    pub cull: Cull,
+    /// A particle is at rest below this speed, m/s.
+    #[serde(default = "d_merge_speed")]
+    pub merge_speed_m_s: f64,
+    /// ... and merges into the grid after resting on it this long, s.
+    #[serde(default = "d_merge_age")]
+    pub merge_age_s: f64,
+    /// Merging on (off: particles stay particles, e.g. to watch the surcharge).
+    #[serde(default = "d_true")]
+    pub merge: bool,
+    /// Linear velocity damping, 1/s.
+    #[serde(default = "d_damping")]
+    pub damping_per_s: f64,
+    /// Speed limit, m/s (a safety net; contacts alone keep speeds far below it).
+    #[serde(default = "d_max_speed")]
+    pub max_speed_m_s: f64,
+    /// Cohesion acts across gaps up to this fraction of the diameter.
+    #[serde(default = "d_cohesion_range")]
+    pub cohesion_range: f64,
+    /// Overlaps are pushed apart no faster than this, m/s (PhysX's max depenetration
+    /// velocity): spawning into a crowd does not blow it apart.
+    #[serde(default = "d_separation")]
+    pub max_separation_speed_m_s: f64,
+    /// Contact friction is this times tan(phi) at the loose void ratio. Particles here do
+    /// not roll, so bare tan(phi) at every contact piles them far steeper than the soil's
+    /// angle of repose (48 deg for sand at 1); 0.2 puts a poured sand pile at its 33 deg.
+    #[serde(default = "d_friction_scale")]
+    pub friction_scale: f64,
+    /// Particles slower than this stay put (sleep), m/s.
+    #[serde(default = "d_sleep")]
+    pub sleep_speed_m_s: f64,
+}
+
+fn d_radius() -> f64 {
+    0.025
+}
+fn d_substeps() -> usize {
+    2
+}
+fn d_iterations() -> usize {
+    2
+}
+fn d_max() -> usize {
+    20_000
+}
+fn d_merge_speed() -> f64 {
+    0.05
+}
+fn d_merge_age() -> f64 {
+    0.5
+}
+fn d_true() -> bool {
+    true
+}
+fn d_damping() -> f64 {
+    1.0
+}
+fn d_max_speed() -> f64 {
+    10.0
+}
+fn d_cohesion_range() -> f64 {
+    0.1
+}
+fn d_separation() -> f64 {
+    0.5
+}
+fn d_friction_scale() -> f64 {
+    0.2
+}
+fn d_sleep() -> f64 {
+    0.02
+}
+
+impl Default for ParticlesConfig {
+    fn default() -> Self {
+        Self {
+            radius_m: d_radius(),
+            substeps: d_substeps(),
+            iterations: d_iterations(),
+            max_particles: d_max(),
+            cull: Cull::default(),
+            merge_speed_m_s: d_merge_speed(),
+            merge_age_s: d_merge_age(),
+            merge: true,
+            damping_per_s: d_damping(),
+            max_speed_m_s: d_max_speed(),
+            cohesion_range: d_cohesion_range(),
+            max_separation_speed_m_s: d_separation(),
+            sleep_speed_m_s: d_sleep(),
+            friction_scale: d_friction_scale(),
+        }
+    }
+}
+
+impl ParticlesConfig {
+    /// Checks every value; the error is (field, what was expected and what arrived).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |f: &str, m: String| Err((format!("particles.{f}"), m));
+        if !(self.radius_m > 1e-3 && self.radius_m <= 1.0) {
+            return bad("radius_m", format!("expected a radius in (0.001, 1] m, got {}", self.radius_m));
+        }
+        if !(1..=64).contains(&self.substeps) {
+            return bad("substeps", format!("expected 1 to 64, got {}", self.substeps));
+        }
+        if !(1..=64).contains(&self.iterations) {
+            return bad("iterations", format!("expected 1 to 64, got {}", self.iterations));
+        }
+        if self.max_particles == 0 || self.max_particles > 10_000_000 {
+            return bad("max_particles", format!("expected 1 to 1e7, got {}", self.max_particles));
+        }
+        for (f, v) in [
+            ("merge_speed_m_s", self.merge_speed_m_s),
+            ("merge_age_s", self.merge_age_s),
+            ("damping_per_s", self.damping_per_s),
+            ("cohesion_range", self.cohesion_range),
+            ("sleep_speed_m_s", self.sleep_speed_m_s),
+            ("friction_scale", self.friction_scale),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, format!("expected a finite value >= 0, got {v}"));
+            }
+        }
+        if !(self.cohesion_range <= 1.0) {
+            return bad(
+                "cohesion_range",
+                format!("expected a fraction in [0, 1], got {}", self.cohesion_range),
+            );
+        }
+        for (f, v) in [
+            ("max_speed_m_s", self.max_speed_m_s),
+            ("max_separation_speed_m_s", self.max_separation_speed_m_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, format!("expected a finite value > 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,154 @@
+//! Vehicle files (`envs/vehicles/*.toml`): the compact track loader's geometry, masses and
+//! actuators.
+
+use serde::Deserialize;
+
+use crate::assets;
+use crate::error::{SimError, SimResult};
+
+/// `[chassis]` of a vehicle file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChassisConfig {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Half extents (x, y, z) of the inertia box, m.
+    pub half_extents_m: [f64; 3],
+    /// Centre of mass above the tracks' ground line, m.
+    pub com_height_m: f64,
+}
+
+/// `[tracks]` of a vehicle file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackConfig {
+    /// Track width `b`, m.
+    pub width_m: f64,
+    /// Length on the ground, m.
+    pub contact_length_m: f64,
+    /// Distance between the tracks' centre lines, m.
+    pub gauge_m: f64,
+    /// Points along each track at which it loads the soil (compaction) and its sinkage
+    /// and slip are read.
+    pub points: usize,
+    /// Top belt speed, m/s.
+    pub max_speed_m_s: f64,
+    /// Largest drive force per track, N.
+    pub max_drive_force_n: f64,
+}
+
+/// `[arm]` of a vehicle file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Pivot on the chassis (chassis frame), m.
+    pub pivot_m: [f64; 3],
+    /// Blade pivot with the arm lowered (chassis frame), m.
+    pub blade_pivot_m: [f64; 3],
+    /// Lift angle limits, rad (positive raises the blade).
+    pub limits_rad: [f64; 2],
+    /// Largest lift rate, rad/s.
+    pub max_rate_rad_s: f64,
+    /// Largest lift torque, N m.
+    pub max_torque_n_m: f64,
+}
+
+/// `[blade]` of a vehicle file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleBladeConfig {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Width, m.
+    pub width_m: f64,
+    /// Face length, m.
+    pub height_m: f64,
+    /// Plate thickness, m.
+    pub thickness_m: f64,
+    /// Cutting edge in the blade frame (origin at the blade pivot), m.
+    pub edge_m: [f64; 3],
+    /// Face angle from the horizontal at zero pitch, degrees.
+    pub angle_deg: f64,
+    /// Pitch limits, rad (positive tips the top forward).
+    pub pitch_limits_rad: [f64; 2],
+    /// Largest pitch rate, rad/s.
+    pub pitch_max_rate_rad_s: f64,
+    /// Largest pitch torque, N m.
+    pub pitch_max_torque_n_m: f64,
+}
+
+/// A vehicle file (`envs/vehicles/*.toml`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CtlConfig {
+    /// Name.
+    pub name: String,
+    /// Chassis.
+    pub chassis: ChassisConfig,
+    /// Tracks.
+    pub tracks: TrackConfig,
+    /// Loader arms.
+    pub arm: ArmConfig,
+    /// Blade.
+    pub blade: VehicleBladeConfig,
+}
+
+impl CtlConfig {
+    /// An embedded vehicle by name (`ctl`) or a path to a vehicle TOML file.
+    pub fn load(name_or_path: &str) -> SimResult<Self> {
+        let (text, source) = match assets::get(&format!("vehicles/{name_or_path}.toml")) {
+            Some(t) => (t.to_owned(), format!("envs/vehicles/{name_or_path}.toml")),
+            None => (
+                std::fs::read_to_string(name_or_path)
+                    .map_err(|e| SimError::Io { path: name_or_path.to_owned(), message: e.to_string() })?,
+                name_or_path.to_owned(),
+            ),
+        };
+        let cfg: CtlConfig = toml::from_str(&text).map_err(|e| SimError::Scene {
+            source_name: source.clone(),
+            field: crate::error::toml_location(&text, &e),
+            message: e.message().to_owned(),
+        })?;
+        cfg.validate(&source)?;
+        Ok(cfg)
+    }
+
+    fn validate(&self, source: &str) -> SimResult<()> {
+        let err = |field: &str, v: f64| SimError::Scene {
+            source_name: source.to_owned(),
+            field: field.to_owned(),
+            message: format!("expected a finite value > 0, got {v}"),
+        };
+        for (f, v) in [
+            ("chassis.mass_kg", self.chassis.mass_kg),
+            ("chassis.com_height_m", self.chassis.com_height_m),
+            ("tracks.width_m", self.tracks.width_m),
+            ("tracks.contact_length_m", self.tracks.contact_length_m),
+            ("tracks.gauge_m", self.tracks.gauge_m),
+            ("tracks.max_speed_m_s", self.tracks.max_speed_m_s),
+            ("tracks.max_drive_force_n", self.tracks.max_drive_force_n),
+            ("arm.mass_kg", self.arm.mass_kg),
+            ("arm.max_rate_rad_s", self.arm.max_rate_rad_s),
+            ("arm.max_torque_n_m", self.arm.max_torque_n_m),
+            ("blade.mass_kg", self.blade.mass_kg),
+            ("blade.width_m", self.blade.width_m),
+            ("blade.height_m", self.blade.height_m),
+            ("blade.pitch_max_rate_rad_s", self.blade.pitch_max_rate_rad_s),
+            ("blade.pitch_max_torque_n_m", self.blade.pitch_max_torque_n_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(f, v));
+            }
+        }
+        if !(2..=64).contains(&self.tracks.points) {
+            return Err(SimError::Scene {
+                source_name: source.to_owned(),
+                field: "tracks.points".into(),
+                message: format!("expected 2 to 64 points, got {}", self.tracks.points),
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,82 @@
+//! A scene's material: a soil material with the scene's FEE settings applied and the
+//! constants a physics step needs, computed once.
+
+use crate::config::Scene;
+use crate::error::SimResult;
+use crate::soil::fee::FeeHeuristics;
+use crate::soil::state::GRAVITY;
+use crate::soil::SoilMaterial;
+
+/// A scene's material with the scene's FEE settings applied and the constants the step
+/// needs, computed once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneMaterial {
+    /// The material as loaded.
+    pub material: SoilMaterial,
+    /// Its FEE heuristics with the scene's overrides.
+    pub heuristics: FeeHeuristics,
+    /// Soil-tool friction angle, rad (the scene's override or the material's).
+    pub tool_friction_angle: f64,
+    /// tan(angle of repose).
+    pub tan_repose: f64,
+    /// Void ratio of loose (moved) soil: the material's loosest, `e_max`.
+    pub loose_void_ratio: f64,
+    /// Weight per solid volume, water included: `rho_p (1 + w) g`, N/m^3.
+    pub solid_unit_weight: f64,
+}
+
+impl SceneMaterial {
+    /// `material` with `scene`'s FEE overrides.
+    pub fn new(material: SoilMaterial, scene: &Scene) -> Self {
+        let mut h = material.fee_heuristics();
+        let f = &scene.fee;
+        if let Some(v) = f.surcharge_factor {
+            h.surcharge_factor = v;
+        }
+        if let Some(v) = f.move_down_pressure_pa {
+            h.move_down_pressure = v;
+        }
+        if let Some(v) = f.move_up_pressure_pa {
+            h.move_up_pressure = v;
+        }
+        if let Some(v) = f.force_filter {
+            h.filter = v;
+        }
+        if let Some(v) = f.tangent_fade_s_per_m {
+            h.tangent_fade = v;
+        }
+        let d = &material.density;
+        Self {
+            tool_friction_angle: f
+                .tool_friction_angle_deg
+                .unwrap_or(material.strength.tool_friction_angle_deg)
+                .to_radians(),
+            tan_repose: material.erosion.angle_of_repose_deg.to_radians().tan(),
+            loose_void_ratio: d.void_ratio_max,
+            solid_unit_weight: d.particle_density_kg_m3 * (1.0 + d.water_content) * GRAVITY,
+            heuristics: h,
+            material,
+        }
+    }
+}
+
+/// The soil materials of `scene`'s strata, in order, loaded from presets or files (a
+/// relative path is taken from `base_dir`, the scene file's folder, when given).
+pub fn strata_materials(scene: &Scene, base_dir: Option<&std::path::Path>) -> SimResult<Vec<SoilMaterial>> {
+    scene
+        .soil
+        .layers
+        .iter()
+        .map(|l| {
+            if SoilMaterial::preset_names().contains(&l.material.to_ascii_lowercase().as_str()) {
+                SoilMaterial::preset(&l.material)
+            } else {
+                let path = match base_dir {
+                    Some(dir) if std::path::Path::new(&l.material).is_relative() => dir.join(&l.material),
+                    _ => std::path::PathBuf::from(&l.material),
+                };
+                SoilMaterial::from_file(&path.to_string_lossy())
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,62 @@
+//! What carries the blade through a task: the [`Carrier`] trait and the shapes it reports.
+//! The task gives a carrier the agent's lift and pitch commands each physics step; the
+//! carrier moves the blade through the soil world and says where the blade is, how fast
+//! it goes and what it feels. Implementations: [`super::PointMass`] (no tracks: speed)
+//! and [`super::Loader`] (the compact track loader with grade hold).
+
+use crate::info::Info;
+use crate::tool::blade::BladePose;
+use crate::world::SoilWorld;
+
+/// A part of a carrier's top-down outline, for drawing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// The machine's body.
+    Body,
+    /// A track's ground contact.
+    Track,
+}
+
+/// A quadrilateral, world (x, y), m.
+pub type Outline = [[f64; 2]; 4];
+
+/// The blade's carrier in a task.
+pub trait Carrier: std::fmt::Debug + Send + Sync {
+    /// One physics step under `lift` and `pitch` rate commands in [-1, 1] (the task
+    /// clips them): moves the blade through `world` and returns the soil's force on the
+    /// tool this step (tool on soil, world, N: the FEE sign convention).
+    fn step(&mut self, world: &mut SoilWorld, lift: f64, pitch: f64) -> [f64; 3];
+
+    /// The blade's pose now.
+    fn pose(&self) -> BladePose;
+
+    /// The cutting edge's position, world, m.
+    fn edge(&self) -> [f64; 3];
+
+    /// The blade's pitch from its scene angle, rad.
+    fn pitch(&self) -> f64;
+
+    /// The edge's vertical rate (m/s) and the pitch rate (rad/s).
+    fn rates(&self) -> [f64; 2];
+
+    /// Travel speed, m/s.
+    fn speed(&self) -> f64;
+
+    /// The tracks' mean slip (0 without tracks).
+    fn mean_slip(&self) -> f64;
+
+    /// Adds the carrier's own state to a step's info (nothing for the point mass).
+    fn add_info(&self, info: &mut Info);
+
+    /// Top-down outlines, world (x, y), m, back to front, and the heading, rad.
+    fn outlines(&self) -> (Vec<(Part, Outline)>, f64);
+
+    /// A boxed copy (the task is `Clone`).
+    fn clone_box(&self) -> Box<dyn Carrier>;
+}
+
+impl Clone for Box<dyn Carrier> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}

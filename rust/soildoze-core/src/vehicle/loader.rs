@@ -1,0 +1,159 @@
+//! The compact track loader as a task's carrier: belts at the lane speed, and grade hold,
+//! as on a dozer's machine-control system. The lift command moves a target elevation for
+//! the edge (at up to the task's lift rate, no higher than its edge height above the
+//! ground), and the arms servo the edge onto it at up to their full rate, whatever the
+//! chassis does over the ground. Pitch commands pass to the tilt cylinders within the
+//! task's rate.
+
+use crate::config::{CtlConfig, TaskConfig};
+use crate::info::Info;
+use crate::tool::blade::BladePose;
+use crate::vehicle::carrier::{Carrier, Outline, Part};
+use crate::vehicle::ctl::{Ctl, CtlCommand};
+use crate::world::SoilWorld;
+
+/// How far the grade-hold target may lead the edge, m.
+const HOLD_SLACK_M: f64 = 0.05;
+
+/// The loader and its grade-hold state.
+#[derive(Clone, Debug)]
+pub struct Loader {
+    ctl: Box<Ctl>,
+    /// The grade-hold target: the edge's elevation, m.
+    hold_z: f64,
+    /// Belt command, a fraction of the top belt speed.
+    belt: f64,
+    /// Arm reach from its pivot to the blade pivot, m.
+    reach: f64,
+    /// The edge's largest vertical rate from the arms, m/s.
+    edge_rate: f64,
+    /// Pitch command scale: the task's pitch rate over the cylinders'.
+    pitch_scale: f64,
+    max_lift_rate: f64,
+    max_edge_height: f64,
+    dt: f64,
+}
+
+impl Loader {
+    /// The machine of `config` heading +x at rest, its blade's edge at `edge_x` and
+    /// `task.start_edge_height_m` above the ground there.
+    pub fn new(config: CtlConfig, task: &TaskConfig, world: &SoilWorld, edge_x: f64, dt: f64) -> Self {
+        let ctl = place(config, world, edge_x, task.start_edge_height_m, dt);
+        let (p, q) = (ctl.config.arm.pivot_m, ctl.config.arm.blade_pivot_m);
+        let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
+        Self {
+            hold_z: ctl.state.blade_pose.edge[2],
+            belt: task.speed_m_s / ctl.config.tracks.max_speed_m_s,
+            reach,
+            edge_rate: ctl.config.arm.max_rate_rad_s * reach,
+            pitch_scale: (task.max_pitch_rate_rad_s / ctl.config.blade.pitch_max_rate_rad_s).min(1.0),
+            max_lift_rate: task.max_lift_rate_m_s,
+            max_edge_height: task.max_edge_height_m,
+            dt,
+            ctl: Box::new(ctl),
+        }
+    }
+
+    /// The machine.
+    pub fn ctl(&self) -> &Ctl {
+        &self.ctl
+    }
+}
+
+/// The machine heading +x with its blade's edge at `edge_x` and `height` m above the
+/// ground there, at rest.
+fn place(cfg: CtlConfig, world: &SoilWorld, edge_x: f64, height: f64, dt: f64) -> Ctl {
+    let above = |c: &Ctl| {
+        let e = c.blade_pose().edge;
+        e[2] - world.grid.sample(e[0], e[1]) - height
+    };
+    let mut x = edge_x;
+    let mut ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
+    // The edge's reach and height both change with the lift angle: alternate a bisection
+    // of the angle for the height with a shift of the machine for the reach.
+    for _ in 0..4 {
+        x -= ctl.blade_pose().edge[0] - edge_x;
+        let lift = ctl.state.lift;
+        ctl = Ctl::new(cfg.clone(), world, x, 0.0, 0.0, dt);
+        ctl.set_arms(world, lift, 0.0);
+        let [lo, hi] = ctl.config.arm.limits_rad;
+        let (mut a, mut b) = (lo, hi);
+        for _ in 0..50 {
+            let mid = 0.5 * (a + b);
+            ctl.set_arms(world, mid, 0.0);
+            if above(&ctl) < 0.0 {
+                a = mid;
+            } else {
+                b = mid;
+            }
+        }
+        ctl.set_arms(world, 0.5 * (a + b), 0.0);
+    }
+    ctl
+}
+
+impl Carrier for Loader {
+    fn step(&mut self, world: &mut SoilWorld, lift: f64, pitch: f64) -> [f64; 3] {
+        let dt = self.dt;
+        let e = self.ctl.blade_pose().edge;
+        let g = &world.grid;
+        let floor = g.bedrock_at(e[0], e[1]);
+        let top = g.sample(e[0], e[1]) + self.max_edge_height;
+        self.hold_z = (self.hold_z + lift * self.max_lift_rate * dt).clamp(floor, top.max(floor));
+        let lift = ((self.hold_z - e[2]) / (self.edge_rate * dt)).clamp(-1.0, 1.0);
+        let cmd = CtlCommand { tracks: [self.belt; 2], lift, pitch: pitch * self.pitch_scale };
+        self.ctl.step(world, &cmd);
+        // No wind-up: where the arms cannot follow (their stops, a relief valve), the
+        // target stays within reach of the edge.
+        let z = self.ctl.blade_pose().edge[2];
+        self.hold_z = self.hold_z.clamp(z - HOLD_SLACK_M, z + HOLD_SLACK_M);
+        self.ctl.state.blade_force
+    }
+
+    fn pose(&self) -> BladePose {
+        self.ctl.blade_pose()
+    }
+
+    fn edge(&self) -> [f64; 3] {
+        self.ctl.state.blade_pose.edge
+    }
+
+    fn pitch(&self) -> f64 {
+        self.ctl.state.pitch
+    }
+
+    fn rates(&self) -> [f64; 2] {
+        // The edge's vertical speed from the arms' rate over their reach.
+        [self.ctl.state.rates[0] * self.reach, self.ctl.state.rates[1]]
+    }
+
+    fn speed(&self) -> f64 {
+        self.ctl.state.speed
+    }
+
+    fn mean_slip(&self) -> f64 {
+        0.5 * (self.ctl.state.slip[0] + self.ctl.state.slip[1])
+    }
+
+    fn add_info(&self, info: &mut Info) {
+        let c = &self.ctl.state;
+        info.floats("chassis_position_m", &c.position);
+        info.floats("chassis_yaw_pitch_roll_rad", &[c.yaw, c.chassis_pitch, c.chassis_roll]);
+        info.float("arm_lift_rad", c.lift);
+        info.floats("track_slip", &c.slip);
+        info.floats("track_sinkage_m", &c.sinkage);
+        info.floats("track_load_n", &c.track_load);
+        info.floats("track_traction_n", &c.traction);
+        info.float("traction_limit_n", c.traction_limit);
+    }
+
+    fn outlines(&self) -> (Vec<(Part, Outline)>, f64) {
+        // The tracks first, the body over them.
+        let [body, left, right] = self.ctl.outlines();
+        (vec![(Part::Track, left), (Part::Track, right), (Part::Body, body)], self.ctl.state.yaw)
+    }
+
+    fn clone_box(&self) -> Box<dyn Carrier> {
+        Box::new(self.clone())
+    }
+}
