@@ -1,5 +1,5 @@
 //! The info an env step reports beside its observation, as named values: built in the core
-//! ([`crate::env::info`] defines the task's keys), converted generically by the binding
+//! (the env layer's `info` module defines the task's keys), converted generically by the binding
 //! for the single env (a dict), the vector env (one array per key) and the datasets.
 
 /// One info value.

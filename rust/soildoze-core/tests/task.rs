@@ -102,3 +102,62 @@ fn grade_errors_are_the_sums_over_every_lane_cell() {
         assert!((rms - r0).abs() <= 1e-12 * r0, "machine {machine}: {rms} vs {r0}");
     }
 }
+
+#[test]
+fn every_task_value_is_checked_and_the_error_names_its_key() {
+    let cases: [(&str, OverrideValue); 7] = [
+        ("task.pitch_limit_rad", OverrideValue::Float(-1.0)),
+        ("task.target_height_m", OverrideValue::Float(f64::NAN)),
+        ("task.effort_penalty", OverrideValue::Float(f64::NAN)),
+        ("task.lane_end_x_m", OverrideValue::Float(f64::INFINITY)),
+        ("task.frame_skip", OverrideValue::Int(0)),
+        ("task.map_ahead", OverrideValue::Int(0)),
+        ("task.stall_steps", OverrideValue::Int(0)),
+    ];
+    for (key, value) in cases {
+        let err = Scene::load("soildoze_v0", &[(key.to_string(), value.clone())]).unwrap_err();
+        match &err {
+            soildoze_core::SimError::Scene { field, message, .. } => {
+                assert_eq!(field, key, "{key} = {value:?}: {message}");
+                assert!(message.starts_with("expected"), "{key}: {message}");
+            }
+            other => panic!("{key}: expected a scene error, got {other:?}"),
+        }
+    }
+    // The defaults pass.
+    assert!(Scene::load("soildoze_v0", &[]).is_ok());
+}
+
+#[test]
+fn a_scene_extends_its_base_and_states_only_what_differs() {
+    let base = Scene::load("soildoze_v0", &[]).unwrap();
+    let blade = Scene::load("soildoze_blade_v0", &[]).unwrap();
+    assert!(base.vehicle.is_some() && blade.vehicle.is_none(), "vehicle = false removes the machine");
+    assert_eq!((blade.grid.length_m, blade.grid.origin_m, blade.blade.width_m), (20.0, [0.0, -2.0], 2.0));
+    assert_eq!((blade.grid.width_m, blade.grid.cell_size_m), (base.grid.width_m, base.grid.cell_size_m));
+    assert_eq!(
+        (&blade.task, &blade.terrain, &blade.soil, &blade.fee),
+        (&base.task, &base.terrain, &base.soil, &base.fee)
+    );
+    let particles = Scene::load("soildoze_particles_v0", &[]).unwrap();
+    assert_eq!(particles.name, "soildoze_particles_v0");
+    assert!(particles.particles.is_some() && particles.vehicle == base.vehicle);
+    // Overrides apply over the merged scene.
+    let ov = [("task.speed_m_s".to_string(), OverrideValue::Float(0.5))];
+    assert_eq!(Scene::load("soildoze_blade_v0", &ov).unwrap().task.unwrap().speed_m_s, 0.5);
+    // A cycle of scenes extending each other is refused, naming `extends`.
+    let dir = std::env::temp_dir().join(format!("soildoze_extends_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (a, b) = (dir.join("a.toml"), dir.join("b.toml"));
+    std::fs::write(&a, format!("extends = {:?}\nname = \"a\"\n", b.to_string_lossy())).unwrap();
+    std::fs::write(&b, format!("extends = {:?}\nname = \"b\"\n", a.to_string_lossy())).unwrap();
+    let err = Scene::load(&a.to_string_lossy(), &[]).unwrap_err();
+    std::fs::remove_dir_all(&dir).unwrap();
+    match err {
+        soildoze_core::SimError::Scene { field, message, .. } => {
+            assert_eq!(field, "extends");
+            assert!(message.contains("cycle"), "{message}");
+        }
+        other => panic!("expected a scene error, got {other:?}"),
+    }
+}

@@ -6,6 +6,7 @@ pub mod particles;
 pub mod scene;
 pub mod task;
 pub mod terrain;
+pub mod validate;
 pub mod vehicle;
 
 pub use particles::{Cull, ParticlesConfig};
@@ -15,4 +16,5 @@ pub use scene::{
 };
 pub use task::TaskConfig;
 pub use terrain::{MoundSpec, NoiseSpec, RampSpec, RutSpec, TerrainSpec};
+pub use validate::{ensure, ensure_count, FieldError, Validate};
 pub use vehicle::{ArmConfig, ChassisConfig, CtlConfig, TrackConfig, VehicleBladeConfig};

@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::validate::{FieldError, Validate};
+
 /// Which particles go first when the count is over the limit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -125,10 +127,9 @@ impl Default for ParticlesConfig {
     }
 }
 
-impl ParticlesConfig {
-    /// Checks every value; the error is (field, what was expected and what arrived).
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let bad = |f: &str, m: String| Err((format!("particles.{f}"), m));
+impl Validate for ParticlesConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        let bad = |f: &str, m: String| Err(FieldError::new(format!("particles.{f}"), m));
         if !(self.radius_m > 1e-3 && self.radius_m <= 1.0) {
             return bad("radius_m", format!("expected a radius in (0.001, 1] m, got {}", self.radius_m));
         }

@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::assets;
+use crate::config::Validate;
 use crate::error::{SimError, SimResult};
 
 /// The grid: extent, resolution and bedrock.
@@ -292,8 +293,17 @@ impl Scene {
             field,
             message,
         };
-        let parsed: Scene = toml::from_str(text)
-            .map_err(|e| scene_err(crate::error::toml_location(text, &e), e.message().to_owned()))?;
+        let located =
+            |e: toml::de::Error| scene_err(crate::error::toml_location(text, &e), e.message().to_owned());
+        let raw: toml::Table = toml::from_str(text).map_err(located)?;
+        let parsed: Scene = if raw.contains_key("extends") {
+            let merged = resolve_extends(raw, source, 0)?;
+            merged
+                .try_into()
+                .map_err(|e: toml::de::Error| scene_err("extends".into(), e.message().to_owned()))?
+        } else {
+            toml::from_str(text).map_err(located)?
+        };
         if overrides.is_empty() {
             parsed.validate(source)?;
             return Ok(parsed);
@@ -452,7 +462,10 @@ impl Scene {
             }
         }
         if let Some(p) = &self.particles {
-            p.validate().map_err(|(field, message)| err(&field, message))?;
+            p.validate().map_err(|e| err(&e.field, e.message))?;
+        }
+        if let Some(t) = &self.task {
+            t.validate().map_err(|e| err(&e.field, e.message))?;
         }
         Ok(())
     }
@@ -480,6 +493,53 @@ impl Scene {
             ((g.length_m / g.cell_size_m).round() as usize).max(2),
             ((g.width_m / g.cell_size_m).round() as usize).max(2),
         )
+    }
+}
+
+/// How many scenes deep `extends` may chain (a cycle stops here).
+const MAX_EXTENDS_DEPTH: usize = 8;
+
+/// A scene table with its `extends = "base"` resolved: the base scene's table (itself
+/// resolved) with this one merged over it.
+fn resolve_extends(mut table: toml::Table, source: &str, depth: usize) -> SimResult<toml::Table> {
+    let Some(base) = table.remove("extends") else { return Ok(table) };
+    let err = |message: String| SimError::Scene {
+        source_name: source.to_owned(),
+        field: "extends".into(),
+        message,
+    };
+    let toml::Value::String(base) = base else {
+        return Err(err(format!("expected the name of a base scene, got {base}")));
+    };
+    if depth >= MAX_EXTENDS_DEPTH {
+        return Err(err(format!(
+            "expected at most {MAX_EXTENDS_DEPTH} scenes extending each other, got more (a cycle?)"
+        )));
+    }
+    let (text, base_source) = Scene::read(&base)?;
+    let base_table: toml::Table = toml::from_str(&text).map_err(|e| SimError::Scene {
+        source_name: base_source.clone(),
+        field: crate::error::toml_location(&text, &e),
+        message: e.message().to_owned(),
+    })?;
+    let mut merged = resolve_extends(base_table, &base_source, depth + 1)?;
+    merge_over(&mut merged, table);
+    Ok(merged)
+}
+
+/// Merges `child` over `base`: tables merge key by key, other values replace, and `false`
+/// where the base has a table removes it (`vehicle = false`: no machine).
+fn merge_over(base: &mut toml::Table, child: toml::Table) {
+    for (k, v) in child {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(c)) => merge_over(b, c),
+            (Some(toml::Value::Table(_)), toml::Value::Boolean(false)) => {
+                base.remove(&k);
+            }
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
     }
 }
 

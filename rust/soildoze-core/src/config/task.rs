@@ -1,6 +1,11 @@
 //! `[task]` of a scene: the grading lane, the carrier's limits and the reward.
 
+use std::f64::consts::FRAC_PI_2;
+use std::ops::Bound;
+
 use serde::{Deserialize, Serialize};
+
+use crate::config::validate::{ensure, ensure_count, FieldError, Validate};
 
 /// `[task]` of a scene: the grading lane, the carrier and the reward.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,3 +59,56 @@ pub struct TaskConfig {
     #[serde(default)]
     pub random_soils: Vec<String>,
 }
+
+impl Validate for TaskConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        let positive = (Bound::Excluded(0.0), Bound::Unbounded);
+        ensure("task.target_height_m", self.target_height_m, ..)?;
+        ensure("task.lane_start_x_m", self.lane_start_x_m, ..)?;
+        ensure(
+            "task.lane_end_x_m",
+            self.lane_end_x_m,
+            (Bound::Excluded(self.lane_start_x_m), Bound::Unbounded),
+        )?;
+        ensure("task.speed_m_s", self.speed_m_s, (Bound::Excluded(0.0), Bound::Included(10.0)))?;
+        // An env step is at most a few seconds of physics: more cannot be interrupted.
+        ensure_count("task.frame_skip", self.frame_skip, 1..=1000)?;
+        for (f, v) in [
+            ("task.mass_kg", self.mass_kg),
+            ("task.max_drawbar_pull_n", self.max_drawbar_pull_n),
+            ("task.max_lift_force_n", self.max_lift_force_n),
+        ] {
+            ensure(f, v, positive)?;
+        }
+        ensure(
+            "task.max_lift_rate_m_s",
+            self.max_lift_rate_m_s,
+            (Bound::Excluded(0.0), Bound::Included(10.0)),
+        )?;
+        ensure(
+            "task.max_pitch_rate_rad_s",
+            self.max_pitch_rate_rad_s,
+            (Bound::Excluded(0.0), Bound::Included(10.0)),
+        )?;
+        // Pitch travel about the face angle: a negative limit would invert the stops.
+        ensure("task.pitch_limit_rad", self.pitch_limit_rad, 0.0..=FRAC_PI_2)?;
+        ensure(
+            "task.max_edge_height_m",
+            self.max_edge_height_m,
+            (Bound::Excluded(0.0), Bound::Included(10.0)),
+        )?;
+        ensure("task.start_edge_height_m", self.start_edge_height_m, -1.0..=self.max_edge_height_m)?;
+        ensure("task.stall_speed_fraction", self.stall_speed_fraction, 0.0..=1.0)?;
+        ensure_count("task.stall_steps", self.stall_steps, 1..)?;
+        ensure("task.stall_penalty", self.stall_penalty, 0.0..)?;
+        ensure("task.effort_penalty", self.effort_penalty, 0.0..)?;
+        ensure_count("task.map_ahead", self.map_ahead, 1..=MAX_MAP_SIDE)?;
+        ensure_count("task.map_across", self.map_across, 1..=MAX_MAP_SIDE)?;
+        ensure("task.map_spacing_m", self.map_spacing_m, (Bound::Excluded(0.0), Bound::Included(10.0)))?;
+        ensure("task.map_behind_m", self.map_behind_m, 0.0..=100.0)?;
+        Ok(())
+    }
+}
+
+/// Largest side of the observation's height map, cells.
+pub const MAX_MAP_SIDE: usize = 256;

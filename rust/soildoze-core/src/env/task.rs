@@ -14,7 +14,7 @@
 use std::ops::Range;
 
 use crate::config::Scene;
-use crate::config::{CtlConfig, TaskConfig};
+use crate::config::{CtlConfig, TaskConfig, Validate};
 use crate::error::{SimError, SimResult};
 use crate::terrain::grid::sum_map;
 use crate::tool::blade::BladePose;
@@ -109,7 +109,11 @@ impl GradingTask {
             field: "task".into(),
             message: "expected a [task] table for a grading scene, got none".into(),
         })?;
-        validate(&config, &scene.name)?;
+        config.validate().map_err(|e| SimError::Scene {
+            source_name: scene.name.clone(),
+            field: e.field,
+            message: e.message,
+        })?;
         let world = if config.random_soils.is_empty() {
             SoilWorld::new(scene, seed, base_dir)?
         } else {
@@ -305,33 +309,4 @@ impl GradingTask {
         let step_m = c.speed_m_s * self.world.scene.dt_s * c.frame_skip as f64;
         ((c.lane_end_x_m - c.lane_start_x_m) / step_m).ceil() as usize
     }
-}
-
-fn validate(c: &TaskConfig, source: &str) -> SimResult<()> {
-    let err = |field: &str, expected: &str, got: String| SimError::Scene {
-        source_name: source.to_owned(),
-        field: format!("task.{field}"),
-        message: format!("expected {expected}, got {got}"),
-    };
-    for (f, v) in [
-        ("speed_m_s", c.speed_m_s),
-        ("mass_kg", c.mass_kg),
-        ("max_drawbar_pull_n", c.max_drawbar_pull_n),
-        ("max_lift_rate_m_s", c.max_lift_rate_m_s),
-        ("max_pitch_rate_rad_s", c.max_pitch_rate_rad_s),
-        ("max_lift_force_n", c.max_lift_force_n),
-        ("max_edge_height_m", c.max_edge_height_m),
-        ("map_spacing_m", c.map_spacing_m),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(err(f, "a finite value > 0", v.to_string()));
-        }
-    }
-    if !(c.lane_end_x_m > c.lane_start_x_m) {
-        return Err(err("lane_end_x_m", "a lane end beyond its start", c.lane_end_x_m.to_string()));
-    }
-    if c.frame_skip == 0 || c.stall_steps == 0 || c.map_ahead == 0 || c.map_across == 0 {
-        return Err(err("frame_skip", "frame_skip, stall_steps, map_ahead and map_across >= 1", "0".into()));
-    }
-    Ok(())
 }
