@@ -1,6 +1,6 @@
 //! The simulator's one pseudo-random generator: xoshiro256** seeded through SplitMix64.
 //!
-//! DESIGN.md allows one source of randomness, the episode seed. Every consumer (terrain,
+//! The design (docs/design.md) allows one source of randomness, the episode seed. Every consumer (terrain,
 //! soil perturbation, ...) gets its own stream with [`Rng::fork`], so adding draws to one
 //! consumer never shifts another's. No global state: the same seed gives the same bytes in
 //! any process.

@@ -1,6 +1,6 @@
 //! The soil world: the height grid, the scene's materials, a blade, its pile and the
-//! subsystems the scene lists, stepped in DESIGN.md's order (blade forces, carving, pile,
-//! erosion, compaction). A subsystem the scene leaves out is `None`: not allocated, not
+//! subsystems the scene lists, stepped in the design's order (`docs/design.md`: blade
+//! forces, carving, pile, erosion, compaction). A subsystem the scene leaves out is `None`: not allocated, not
 //! stepped.
 
 use crate::config::Scene;
@@ -334,7 +334,7 @@ impl SoilWorld {
         out
     }
 
-    /// Carving (DESIGN.md step 5): the soil above the cutting edge in the strip the blade
+    /// Carving (docs/design.md, step 5): the soil above the cutting edge in the strip the blade
     /// swept this step (its thickness plus its travel) leaves the grid for the pile of the
     /// slice it lies in. Returns the solids carved, m^3.
     fn carve(&mut self, pose: &BladePose, travel: f64) -> f64 {

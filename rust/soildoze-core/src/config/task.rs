@@ -21,7 +21,9 @@ pub struct TaskConfig {
     pub speed_m_s: f64,
     /// Physics steps per env step.
     pub frame_skip: usize,
-    /// Carrier mass, kg (a 4-tonne compact track loader).
+    /// Point-mass carrier: its mass, kg; a scene with a `[vehicle]` takes the machine's
+    /// own and may leave it out (default: a 4-tonne compact track loader, Cat 259D3).
+    #[serde(default = "default_mass")]
     pub mass_kg: f64,
     /// Largest drawbar pull, N (about 0.75 of its weight on firm soil).
     pub max_drawbar_pull_n: f64,
@@ -31,7 +33,10 @@ pub struct TaskConfig {
     pub max_pitch_rate_rad_s: f64,
     /// Pitch travel about the scene's face angle, rad.
     pub pitch_limit_rad: f64,
-    /// Largest force the lift cylinders hold against the soil's push, N.
+    /// Point-mass carrier: the largest force its lift cylinders hold against the soil's
+    /// push, N; a scene with a `[vehicle]` takes the machine's cylinders (default: 90 kN m
+    /// over the loader's 2.65 m reach).
+    #[serde(default = "default_lift_force")]
     pub max_lift_force_n: f64,
     /// Highest edge above the ground at the start, m.
     pub max_edge_height_m: f64,
@@ -108,6 +113,14 @@ impl Validate for TaskConfig {
         ensure("task.map_behind_m", self.map_behind_m, 0.0..=100.0)?;
         Ok(())
     }
+}
+
+fn default_mass() -> f64 {
+    4100.0
+}
+
+fn default_lift_force() -> f64 {
+    34000.0
 }
 
 /// Largest side of the observation's height map, cells.

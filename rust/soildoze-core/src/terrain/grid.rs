@@ -1,7 +1,7 @@
 //! The height grid: per cell a column of soil layers on bedrock.
 //!
 //! Cells are row-major `(ny, nx)`, index `iy * nx + ix`, centres at
-//! `origin + (i + 0.5) * cell_size` (DESIGN.md). Each column holds layers from the bottom
+//! `origin + (i + 0.5) * cell_size` (docs/design.md). Each column holds layers from the bottom
 //! up, each with a thickness, a void ratio, a material and whether it is disturbed (loose
 //! soil the blade or erosion moved) or undisturbed (the scene's strata). The soil ledger
 //! counts solid volume, `thickness * cell_area / (1 + e)`.

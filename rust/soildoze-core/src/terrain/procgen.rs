@@ -5,7 +5,7 @@
 //! and linear ramps. Positions are world coordinates (x forward, y left, z up): the plane
 //! passes through `base_height_m` at world (0, 0), ramps and `x_range_m` are world x.
 //!
-//! Determinism (DESIGN.md): everything comes from the one `seed`. Each random feature draws
+//! Determinism (docs/design.md): everything comes from the one `seed`. Each random feature draws
 //! from its own [`Rng::fork`] stream, so adding ruts to a spec does not move its mounds, and
 //! the features are summed in a fixed order, so [`heights`] and [`Terrain::height_at`] agree
 //! bit for bit.

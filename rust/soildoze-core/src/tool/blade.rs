@@ -1,4 +1,4 @@
-//! The flat blade and its FEE forces (DESIGN.md step 3): the blade is cut into slices
+//! The flat blade and its FEE forces (docs/design.md, step 3): the blade is cut into slices
 //! across its width; per slice the profile ahead is sampled from the grid and fitted
 //! (alpha, rho, d), the surcharge `Q` taken from the pile, the FEE evaluated with the
 //! material's heuristics and filtered; the slices sum to one wrench.

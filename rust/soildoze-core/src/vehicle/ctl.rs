@@ -23,8 +23,7 @@
 //! velocity, and the carving, pile and particles follow that pose; the tracks' loads feed
 //! the compaction model. An earlier version on rapier3d's contact solver (explicit blade
 //! forces on a dynamic chassis) was not stable once the blade cut: the FEE is a stiff,
-//! set-valued resistance that explicit forces cannot carry (see the closing notes of
-//! issue 5).
+//! set-valued resistance that explicit forces cannot carry (CHANGELOG.md).
 
 use glam::{DMat3, DVec3};
 
