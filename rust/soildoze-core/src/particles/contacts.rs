@@ -1,0 +1,216 @@
+//! The contact passes of a substep: particle pairs, the grid under each particle and the
+//! blade's moving plate, each with Coulomb friction on the relative displacement.
+
+// The kernels index several per-particle arrays (and xyz components) in one loop.
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+
+impl Particles {
+    pub(super) fn mass(&self, i: usize) -> f64 {
+        self.solid[i] * self.materials[self.material[i] as usize].unit_weight / GRAVITY
+    }
+
+    pub(super) fn solve_pairs(&mut self, r: f64, h: f64, stabilise: bool) {
+        let d0 = 2.0 * r;
+        let h2 = h * h;
+        let sep = self.config.max_separation_speed_m_s * h;
+        let gap = d0 * self.config.cohesion_range;
+        for (q, &(a, b)) in self.pairs.iter().enumerate() {
+            let (i, j) = (a as usize, b as usize);
+            // The stabilising pass works on the start positions: it removes the overlaps
+            // the step began with (moving the prediction alike), not the ones gravity's
+            // prediction makes, which the later passes turn into contact velocities.
+            let (pi, pj) = if stabilise { (self.prev[i], self.prev[j]) } else { (self.pos[i], self.pos[j]) };
+            let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
+            let dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            if dist2 >= (d0 + gap) * (d0 + gap) || dist2 < 1e-24 {
+                continue;
+            }
+            let dist = dist2.sqrt();
+            let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+            let (mi, mj) =
+                (&self.materials[self.material[i] as usize], &self.materials[self.material[j] as usize]);
+            if dist < d0 {
+                // Outside the stabilising pass an overlap is resolved no faster than the
+                // separation speed limit (what is left, the next substep's stabilising
+                // pass removes without adding velocity).
+                let pen = if stabilise { d0 - dist } else { (d0 - dist).min(sep) };
+                // Shares by height (Macklin et al. 2014's mass scaling for stacks): the
+                // lower particle counts as the heavier, so a pile's weight reaches the
+                // ground in a few passes instead of creeping down one layer per pass.
+                let si = self.shares[q];
+                let sj = 1.0 - si;
+                let mut ci = [si * pen * nrm[0], si * pen * nrm[1], si * pen * nrm[2]];
+                let mut cj = [sj * pen * nrm[0], sj * pen * nrm[1], sj * pen * nrm[2]];
+                if !stabilise {
+                    // Friction on the relative tangential displacement of this substep.
+                    let mu = 0.5 * (mi.friction + mj.friction);
+                    let (qi, qj) = (self.prev[i], self.prev[j]);
+                    let rel = [
+                        (pi[0] - qi[0]) - (pj[0] - qj[0]),
+                        (pi[1] - qi[1]) - (pj[1] - qj[1]),
+                        (pi[2] - qi[2]) - (pj[2] - qj[2]),
+                    ];
+                    let rn = rel[0] * nrm[0] + rel[1] * nrm[1] + rel[2] * nrm[2];
+                    let t = [rel[0] - rn * nrm[0], rel[1] - rn * nrm[1], rel[2] - rn * nrm[2]];
+                    let tl = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+                    if tl > 0.0 {
+                        let k = if tl <= mu * pen { 1.0 } else { mu * pen / tl };
+                        // Removes the fraction k of the slip, shared as the push is.
+                        for c in 0..3 {
+                            ci[c] += si * k * t[c];
+                            cj[c] += sj * k * t[c];
+                        }
+                    }
+                }
+                for c in 0..3 {
+                    self.pos[i][c] -= ci[c];
+                    self.pos[j][c] += cj[c];
+                    if stabilise {
+                        self.prev[i][c] -= ci[c];
+                        self.prev[j][c] += cj[c];
+                    }
+                }
+            } else if !stabilise {
+                let a = 0.5 * (mi.cohesion_accel + mj.cohesion_accel);
+                if a > 0.0 {
+                    let pull = (a * h2).min(0.5 * (dist - d0));
+                    for c in 0..3 {
+                        self.pos[i][c] += pull * nrm[c];
+                        self.pos[j][c] -= pull * nrm[c];
+                    }
+                }
+            }
+        }
+    }
+
+    pub(super) fn solve_ground(&mut self, r: f64, stabilise: bool) {
+        for i in 0..self.pos.len() {
+            let [x0, y0, z0, gx, gy] = self.ground[i];
+            let inv = 1.0 / (1.0 + gx * gx + gy * gy).sqrt();
+            let nrm = [-gx * inv, -gy * inv, inv];
+            let p = if stabilise { self.prev[i] } else { self.pos[i] };
+            let plane_z = z0 + gx * (p[0] - x0) + gy * (p[1] - y0);
+            let dist = (p[2] - plane_z) * inv;
+            if dist >= r {
+                continue;
+            }
+            let pen = r - dist;
+            let mut corr = [pen * nrm[0], pen * nrm[1], pen * nrm[2]];
+            if !stabilise {
+                let mu = self.materials[self.material[i] as usize].friction;
+                let q = self.prev[i];
+                let rel = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+                let rn = rel[0] * nrm[0] + rel[1] * nrm[1] + rel[2] * nrm[2];
+                let t = [rel[0] - rn * nrm[0], rel[1] - rn * nrm[1], rel[2] - rn * nrm[2]];
+                let tl = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+                if tl > 0.0 {
+                    let k = if tl <= mu * pen { 1.0 } else { mu * pen / tl };
+                    for c in 0..3 {
+                        corr[c] -= k * t[c];
+                    }
+                }
+            }
+            for c in 0..3 {
+                self.pos[i][c] += corr[c];
+                if stabilise {
+                    self.prev[i][c] += corr[c];
+                }
+            }
+        }
+    }
+
+    /// Pushes the particles out of the blade plate at `b1` (friction against its motion
+    /// since `b0`); returns the impulse-like sum of mass times displacement, kg m.
+    pub(super) fn solve_blade(&mut self, r: f64, b0: &BladeBox, b1: &BladeBox) -> [f64; 3] {
+        let (e, up, lat, nrm) = b1.frame();
+        let (e0, _, _, nrm0) = b0.frame();
+        let half = 0.5 * b1.width;
+        let t = b1.thickness;
+        let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let mut total = [0.0; 3];
+        let blade_move = [e[0] - e0[0], e[1] - e0[1], e[2] - e0[2]];
+        for i in 0..self.pos.len() {
+            let p = self.pos[i];
+            let d = [p[0] - e[0], p[1] - e[1], p[2] - e[2]];
+            let (u, l, w) = (dot(&d, &up), dot(&d, &lat), dot(&d, &nrm));
+            // Quick reject: outside the plate grown by r.
+            if u < -r || u > b1.height + r || l.abs() > half + r || w > r || w < -t - r {
+                continue;
+            }
+            let cu = u.clamp(0.0, b1.height);
+            let cl = l.clamp(-half, half);
+            let cw = w.clamp(-t, 0.0);
+            let (du, dl, dw) = (u - cu, l - cl, w - cw);
+            let out2 = du * du + dl * dl + dw * dw;
+            let (dir_local, pen) = if out2 > 1e-24 {
+                let o = out2.sqrt();
+                if o >= r {
+                    continue;
+                }
+                ([du / o, dl / o, dw / o], r - o)
+            } else {
+                // Centre inside the plate: out through the face it was in front of or
+                // behind at the substep's start.
+                let q = self.prev[i];
+                let dq = [q[0] - e0[0], q[1] - e0[1], q[2] - e0[2]];
+                let w0 = dot(&dq, &nrm0);
+                if w0 >= -0.5 * t {
+                    ([0.0, 0.0, 1.0], r - w)
+                } else {
+                    ([0.0, 0.0, -1.0], w + t + r)
+                }
+            };
+            let dir = [
+                dir_local[0] * up[0] + dir_local[1] * lat[0] + dir_local[2] * nrm[0],
+                dir_local[0] * up[1] + dir_local[1] * lat[1] + dir_local[2] * nrm[1],
+                dir_local[0] * up[2] + dir_local[1] * lat[2] + dir_local[2] * nrm[2],
+            ];
+            let mut corr = [pen * dir[0], pen * dir[1], pen * dir[2]];
+            // Friction against the blade's own motion (soil-steel ~ the soil's friction).
+            let mu = self.materials[self.material[i] as usize].friction;
+            let q = self.prev[i];
+            let rel = [p[0] - q[0] - blade_move[0], p[1] - q[1] - blade_move[1], p[2] - q[2] - blade_move[2]];
+            let rn = dot(&rel, &dir);
+            let tv = [rel[0] - rn * dir[0], rel[1] - rn * dir[1], rel[2] - rn * dir[2]];
+            let tl = dot(&tv, &tv).sqrt();
+            if tl > 0.0 {
+                let k = if tl <= mu * pen { 1.0 } else { mu * pen / tl };
+                for c in 0..3 {
+                    corr[c] -= k * tv[c];
+                }
+            }
+            let m = self.mass(i);
+            for c in 0..3 {
+                self.pos[i][c] += corr[c];
+                total[c] += m * corr[c];
+            }
+        }
+        total
+    }
+}
+
+/// Height and gradient of the grid's bilinear surface at (x, y).
+pub(super) fn ground_plane(grid: &Grid, x: f64, y: f64) -> (f64, f64, f64) {
+    let (nx, ny) = (grid.nx(), grid.ny());
+    let cell = grid.cell_size();
+    let o = grid.origin();
+    let fx = ((x - o[0]) / cell - 0.5).clamp(0.0, (nx - 1) as f64);
+    let fy = ((y - o[1]) / cell - 0.5).clamp(0.0, (ny - 1) as f64);
+    let ix = (fx as usize).min(nx.saturating_sub(2));
+    let iy = (fy as usize).min(ny.saturating_sub(2));
+    let (tx, ty) = (fx - ix as f64, fy - iy as f64);
+    let s = grid.surface();
+    let (ix1, iy1) = ((ix + 1).min(nx - 1), (iy + 1).min(ny - 1));
+    let h00 = s[iy * nx + ix];
+    let h10 = s[iy * nx + ix1];
+    let h01 = s[iy1 * nx + ix];
+    let h11 = s[iy1 * nx + ix1];
+    let a = h00 + tx * (h10 - h00);
+    let b = h01 + tx * (h11 - h01);
+    let z = a + ty * (b - a);
+    let gx = ((h10 - h00) * (1.0 - ty) + (h11 - h01) * ty) / cell;
+    let gy = (b - a) / cell;
+    (z, gx, gy)
+}
