@@ -4,7 +4,7 @@
 
 use crate::error::{SimError, SimResult};
 use crate::scene::Scene;
-use crate::soil::fee::smooth_tool_friction;
+use crate::soil::fee::{moving_tool_friction, FeeInput};
 use crate::tool::blade::BladePose;
 use crate::tool::pile::section_shape;
 use crate::world::{Ledger, SoilWorld};
@@ -292,10 +292,21 @@ impl BladeRig {
                 top.map_or((0, w.materials[0].loose_void_ratio), |l| (l.material as usize, l.void_ratio));
             let sm = &w.materials[m];
             let p = sm.material.properties(e);
-            let face = pose.face();
-            let v_face = velocity[0] * face[0] + velocity[1] * face[1] + velocity[2] * face[2];
-            let (delta, ca) =
-                smooth_tool_friction(sm.tool_friction_angle, p.adhesion, v_face, sm.heuristics.tangent_fade);
+            // As the blade's slices would take them at the mean fitted surface, at zero depth.
+            let alpha = s.alpha.last().copied().unwrap_or(0.0);
+            let input = FeeInput {
+                depth: 0.0,
+                blade_angle: (pose.angle + alpha).clamp(1e-3, std::f64::consts::PI - 1e-3),
+                surface_angle: alpha,
+                friction_angle: p.friction_angle,
+                cohesion: p.cohesion,
+                unit_weight: p.unit_weight,
+                tool_friction_angle: sm.tool_friction_angle,
+                adhesion: p.adhesion,
+                surcharge: 0.0,
+            };
+            let v_cut = [velocity[0] * f[0] + velocity[1] * f[1], velocity[2]];
+            let (delta, ca) = moving_tool_friction(&input, v_cut, sm.heuristics.tangent_fade);
             truth = [p.friction_angle, p.cohesion, p.unit_weight, e, p.relative_density, delta, ca];
         } else {
             let c = contact.len() as f64;

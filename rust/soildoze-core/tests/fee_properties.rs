@@ -3,7 +3,11 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use proptest::prelude::*;
+use soildoze_core::assets;
+use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::scene::{OverrideValue, Scene};
 use soildoze_core::soil::fee::{factors, fee, FeeInput, FeeOutput, SingularFallback};
+use soildoze_core::soil::material::SoilMaterial;
 
 const FB: SingularFallback = SingularFallback { force_per_depth: 5.0e6, depth_offset: 0.05 };
 
@@ -140,6 +144,39 @@ proptest! {
             FeeInput { surcharge: i.surcharge * k, ..i },
         ] {
             prop_assert!(fee(&j, &FB).force >= o * (1.0 - 1e-12));
+        }
+    }
+}
+
+/// The blade rig's FEE force per unit width, N/m, at the end of a 1 s cut `depth` deep at
+/// 0.5 m/s with the face at `face_deg`.
+fn rig_force(rig: &mut BladeRig, depth: f64, face_deg: f64) -> f64 {
+    rig.reset().unwrap();
+    let cmd = RigCommand { depth, speed: 0.5, duration: 1.0, blade_angle: Some(face_deg.to_radians()) };
+    let (s, _, _) = rig.run(&cmd).unwrap();
+    let n = s.fx.len() - 1;
+    s.fx[n].hypot(s.fz[n]) / rig.world.blade.width
+}
+
+#[test]
+fn rig_force_rises_with_the_face_angle_through_vertical_for_every_preset() {
+    // The seed's D_FEE rig (blade_fee, surcharge off) on each preset, 0.1 m deep, moving
+    // forward, the face from 70 to 110 deg: the wedge slides up the face throughout, so the
+    // friction keeps its sign and the force never falls (with the seed's v.i_b it halved
+    // between 89 and 91 deg in sand).
+    let text = assets::get("blade_fee.toml").unwrap();
+    let off = [("surcharge_factor".to_owned(), OverrideValue::Float(0.0))];
+    for name in SoilMaterial::preset_names() {
+        let scene_text = text.replace("material = \"sand\"", &format!("material = \"{name}\""));
+        assert!(text.contains("material = \"sand\""), "blade_fee no longer names its material");
+        let scene = Scene::from_toml(&scene_text, &format!("blade_fee ({name})"), &off).unwrap();
+        let mut rig = BladeRig::new(&scene, 0, None).unwrap();
+        let mut prev = 0.0;
+        for k in 0..=40 {
+            let face = 70.0 + k as f64;
+            let f = rig_force(&mut rig, 0.1, face);
+            assert!(f > 0.0 && f >= 0.99 * prev, "{name} at {face} deg: {prev} -> {f} N/m");
+            prev = f;
         }
     }
 }

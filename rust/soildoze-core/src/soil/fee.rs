@@ -41,18 +41,42 @@
 //!
 //! # The singular case and continuity
 //! Where no `beta` is admissible (`delta + rho + phi >= pi`), the seed's fallback
-//! `F = C2 (d + D0)` applies. Approaching that boundary from the admissible side the
-//! admissible interval shrinks to nothing and `N_gamma` (so `F`) grows without bound. We
-//! therefore use the fallback as a cap everywhere: `F = min(F_fee, C2 (d + D0))`, with
-//! `F_fee = +inf` where no `beta` is admissible. A minimum of two continuous functions is
-//! continuous, so `F` has no jump at the boundary, and it is finite everywhere. This needs
-//! `F_fee -> +inf` at the boundary, which holds whenever the soil has weight: `N_gamma`
-//! grows like `1/eps^2` there, the (possibly negative) adhesion term only like `1/eps`.
-//! `F` is also kept `>= 0`: the tool pushes the wedge; a negative total would mean it
-//! fails without a push. `singular` reports that the fallback branch is the active one. A surface falling away steeper
+//! `F = C2 (d + D0)` applies (below `d = D0` ramped to 0, see below). Approaching that
+//! boundary from the admissible side the admissible interval shrinks to nothing and
+//! `N_gamma` (so `F`) grows without bound. We therefore use the fallback as a cap
+//! everywhere: `F = min(F_fee, F_fallback(d))`, with `F_fee = +inf` where no `beta` is
+//! admissible. A minimum of two continuous functions is continuous, so `F` has no jump at
+//! the boundary, and it is finite everywhere. This needs `F_fee -> +inf` at the boundary,
+//! which holds whenever the soil has weight: `N_gamma` grows like `1/eps^2` there, the
+//! (possibly negative) adhesion term only like `1/eps`. `F` is also kept `>= 0`: the tool
+//! pushes the wedge; a negative total would mean it fails without a push. `singular`
+//! reports that the fallback branch is the active one. A surface falling away steeper
 //! than `phi` (`alpha < -phi`) cannot hold a wedge at all; we evaluate it as `alpha =
 //! -phi`, which keeps `F` continuous in `alpha` (the admissible interval would otherwise
 //! close at `N_gamma = 0`, far below the fallback).
+//!
+//! # Departures from the seed
+//! - **Failure angle at small `phi`.** `argmin N_gamma` is the seed's (McKyes') choice
+//!   because friction sets the failure surface. As `phi -> 0` that stops holding: `N_gamma`
+//!   loses its interior minimum (at `phi = 0` it is constant for a smooth wall and rises
+//!   from `beta = 0` for a rough one), `beta*` runs to 0 and `N_c ~ 1/beta` to infinity, so
+//!   a cohesive soil hit the cap (flagged singular with `delta + rho + phi` far below pi).
+//!   From `phi >= SEED_WEDGE_MIN_FRICTION` (5 deg) the FEE keeps the seed's `beta*`
+//!   exactly; at `phi = 0` it takes the angle of least total force (the upper-bound
+//!   principle; closed form, see `least_force_beta`), which gives Tresca's
+//!   `gamma d^2 / 2 + 2 c d` on a smooth vertical wall; between, `beta` moves from one to
+//!   the other with a smoothstep weight in `phi`, so `F` is continuous in `phi`.
+//!   [`failure_wedge`] stays the seed's `argmin N_gamma`; [`fee_wedge`] is the FEE's.
+//! - **Direction of the soil-tool friction.** The seed smooths `delta` and `c_a` with
+//!   `tanh(-C1 v.i_b)`, the blade's velocity along its own face, which changes sign where
+//!   the face passes vertical although the wedge still slides up it: the friction flipped
+//!   and the force halved between 89 and 91 deg. What sets the friction's direction is the
+//!   wedge's sliding relative to the blade, so [`moving_tool_friction`] uses that
+//!   ([`wedge_sliding_velocity`]; the tanh is the seed's).
+//! - **Fallback at small depth.** The seed's `C2 (d + D0)` is `C2 D0` at `d = 0+` (250 kN/m
+//!   with the defaults), a jump from no contact. Below `D0` the fallback is the line from 0
+//!   to its value at `D0`, `2 C2 d` ([`SingularFallback::force`]); as it is also the cap,
+//!   `F -> 0` as `d -> 0` in every regime (a surcharge `Q N_Q` included).
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -82,14 +106,28 @@ pub struct FeeInput {
     pub surcharge: f64,
 }
 
-/// The seed's singular-case reaction `F = C2 (d + D0)`, also the cap of the regular branch
-/// (see the module docs).
+/// The seed's singular-case reaction `F = C2 (d + D0)`, ramped to 0 below `d = D0`
+/// ([`SingularFallback::force`]), also the cap of the regular branch (module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SingularFallback {
     /// `C2`, N/m per m of depth (N/m^2).
     pub force_per_depth: f64,
     /// `D0`, m.
     pub depth_offset: f64,
+}
+
+impl SingularFallback {
+    /// The fallback force at depth `d > 0`, N/m: the seed's `C2 (d + D0)` from `d = D0`
+    /// on, and below it the line from 0 to that value, `2 C2 d`, so that the force goes
+    /// to 0 with the depth (the seed's form is `C2 D0` at `d = 0+`, a jump from no contact).
+    pub fn force(&self, depth: f64) -> f64 {
+        let (c2, d0) = (self.force_per_depth, self.depth_offset);
+        if depth >= d0 {
+            c2 * (depth + d0)
+        } else {
+            2.0 * c2 * depth
+        }
+    }
 }
 
 impl Default for SingularFallback {
@@ -135,7 +173,7 @@ pub struct FeeOutput {
     pub n_q: f64,
     /// `N_ca` at `beta*`.
     pub n_ca: f64,
-    /// True where the singular fallback `C2 (d + D0)` gives the force.
+    /// True where the singular fallback ([`SingularFallback::force`]) gives the force.
     pub singular: bool,
 }
 
@@ -177,19 +215,11 @@ struct Trig {
     cb: f64,
 }
 
-/// `beta*` for `(rho, alpha, phi, delta)` with `alpha >= -phi` (so the admissible
-/// interval starts at 0), as `(beta, sin beta, cos beta)`, or `None` where no `beta` is
-/// admissible.
-///
-/// With `u = cot(beta)`, which falls from +inf to `cot(hi)` as `beta` crosses the
-/// interval, `2 h / sin^2(beta)` is the quadratic `P(u) = (A + B) u^2 + 2 C u + (A - B)`
-/// (module docs), so the interior minimum is a root of `P`, found in closed form and
-/// polished by Newton steps kept inside the bracket. Should the root fall outside the
-/// bracket (round-off near a double root), bisection on `h` in `beta` takes over.
+/// The end `hi` of the admissible interval `(0, hi)` and `cot(hi)`, or `None` where it is
+/// empty: `hi = pi - max(b, rho, a)`, the first of `sin(b + beta)`, `sin(rho + beta)`,
+/// `sin(a + beta)` to reach zero.
 #[inline]
-fn solve_beta(t: &Trig) -> Option<(f64, f64, f64)> {
-    // hi = pi - max(b, rho, a): the first of sin(b + beta), sin(rho + beta), sin(a + beta)
-    // to reach zero.
+fn interval_end(t: &Trig) -> Option<(f64, f64)> {
     let mut x = (t.b, t.sb, t.cb);
     for v in [(t.rho, t.sr, t.cr), (t.a, t.sa, t.ca)] {
         if v.0 > x.0 {
@@ -201,7 +231,21 @@ fn solve_beta(t: &Trig) -> Option<(f64, f64, f64)> {
     if hi <= 4.0 * BOUNDARY_MARGIN {
         return None;
     }
-    let hi_cot = -cx / sx;
+    Some((hi, -cx / sx))
+}
+
+/// `beta*` for `(rho, alpha, phi, delta)` with `alpha >= -phi` (so the admissible
+/// interval starts at 0), as `(beta, sin beta, cos beta)`, or `None` where no `beta` is
+/// admissible.
+///
+/// With `u = cot(beta)`, which falls from +inf to `cot(hi)` as `beta` crosses the
+/// interval, `2 h / sin^2(beta)` is the quadratic `P(u) = (A + B) u^2 + 2 C u + (A - B)`
+/// (module docs), so the interior minimum is a root of `P`, found in closed form and
+/// polished by Newton steps kept inside the bracket. Should the root fall outside the
+/// bracket (round-off near a double root), bisection on `h` in `beta` takes over.
+#[inline]
+fn solve_beta(t: &Trig) -> Option<(f64, f64, f64)> {
+    let (hi, hi_cot) = interval_end(t)?;
     let s_ba = t.sb * t.ca - t.cb * t.sa; // sin(b - a) = sin(delta + rho - alpha)
     let c_ba = t.cb * t.ca + t.sb * t.sa;
     let s_ab = t.sa * t.cb + t.ca * t.sb;
@@ -303,6 +347,84 @@ pub fn failure_wedge(blade_angle: f64, surface_angle: f64, phi: f64, delta: f64)
     solve_beta(&t).map(|(beta, sb, cb)| factors_at(&t, beta, sb, cb))
 }
 
+/// Friction angle from which the FEE's failure angle is the seed's `beta* = argmin
+/// N_gamma` alone, rad (5 deg); below it the angle moves smoothly to the one of least total
+/// force (module docs, "Departures from the seed").
+pub const SEED_WEDGE_MIN_FRICTION: f64 = 5.0 * PI / 180.0;
+
+/// Weight of the seed's `beta*` at friction angle `phi`: 0 at `phi = 0`, 1 from
+/// [`SEED_WEDGE_MIN_FRICTION`] on, smoothstep between (continuous with its slope).
+#[inline]
+fn seed_weight(phi: f64) -> f64 {
+    let x = (phi / SEED_WEDGE_MIN_FRICTION).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// The failure angle of least total force `F(beta) = w_g N_gamma + w_c N_c + w_q N_Q + w_a
+/// N_ca` with loads `w = [gamma d^2, c d, Q, c_a d]` (the upper-bound principle), kept
+/// inside `(0, hi)`, or `None` where `F` does not depend on `beta`.
+///
+/// With `v = sin(b + beta) / sin(beta) = sin(b) cot(beta) + cos(b)`, which falls
+/// monotonically as `beta` crosses the interval (`v > 0` on it), every factor times `v` is
+/// a quadratic in `u = cot(beta)`, so `F = A v + B + C / v` exactly: for `A, C > 0` it has
+/// the single minimum `v = sqrt(C / A)`, otherwise it is monotone and least at an end.
+#[inline]
+fn least_force_beta(t: &Trig, hi: f64, [wg, wc, wq, wa]: [f64; 4]) -> Option<f64> {
+    let cot_r = t.cr / t.sr;
+    let c_rp = t.cr * t.cp - t.sr * t.sp; // cos(rho + phi)
+    let s_rp = t.sr * t.cp + t.cr * t.sp;
+    // F v = a2 u^2 + a1 u + a0.
+    let a2 = 0.5 * wg * t.sa + wc * t.cp;
+    let a1 = 0.5 * wg * (t.ca + cot_r * t.sa) + wq * t.sa - wa * c_rp / t.sr;
+    let a0 = 0.5 * wg * cot_r * t.ca + wc * t.cp + wq * t.ca + wa * s_rp / t.sr;
+    // In v: A = a2 / sin^2(b), C = g / sin^2(b) (the quadratic at u = -cot b, where v = 0).
+    let g = (a2 * t.cb - a1 * t.sb) * t.cb + a0 * t.sb * t.sb;
+    let beta = if a2 > 0.0 && g > 0.0 {
+        // cot(beta) = (v - cos b) / sin b, sin b > 0 on an admissible interval.
+        t.sb.atan2((g / a2).sqrt() - t.cb)
+    } else if a2 > 0.0 {
+        hi // F rises with v: least where v is least
+    } else if a2 < 0.0 || g > 0.0 {
+        0.0 // F falls with v
+    } else if g < 0.0 {
+        hi
+    } else {
+        return None;
+    };
+    Some(beta.clamp(BOUNDARY_MARGIN, hi - BOUNDARY_MARGIN))
+}
+
+/// The wedge the FEE uses for `input` on the shared trig `t` (module docs): the seed's
+/// `beta*` from `phi >= SEED_WEDGE_MIN_FRICTION`, below it blended towards the angle of
+/// least total force with the loads of `input`.
+#[inline]
+fn wedge_for(t: &Trig, input: &FeeInput) -> Option<FailureWedge> {
+    let (beta_n, sb, cb) = solve_beta(t)?;
+    let s = seed_weight(input.friction_angle);
+    if s >= 1.0 {
+        return Some(factors_at(t, beta_n, sb, cb));
+    }
+    let (hi, _) = interval_end(t)?;
+    let d = input.depth.max(0.0);
+    let loads = [input.unit_weight * d * d, input.cohesion * d, input.surcharge, input.adhesion * d];
+    let beta = match least_force_beta(t, hi, loads) {
+        Some(b) => b + s * (beta_n - b),
+        None => beta_n,
+    };
+    let (sb, cb) = beta.sin_cos();
+    Some(factors_at(t, beta, sb, cb))
+}
+
+/// The failure wedge the FEE uses for `input` ([`fee`] evaluates the force on it): the
+/// seed's `beta* = argmin N_gamma` ([`failure_wedge`]) where `phi >=`
+/// [`SEED_WEDGE_MIN_FRICTION`], the angle of least total force at `phi = 0`, a smooth blend
+/// between; `None` where no `beta` is admissible.
+pub fn fee_wedge(input: &FeeInput) -> Option<FailureWedge> {
+    let phi = input.friction_angle;
+    let t = trig(input.blade_angle, input.surface_angle.max(-phi), phi, input.tool_friction_angle);
+    wedge_for(&t, input)
+}
+
 /// The shared trig of a wedge. `alpha` must already be `>= -phi`. `delta` below `-phi`
 /// (soil sliding down the blade, as in back-dragging, with a soil-tool friction above the
 /// soil's own) is evaluated at `-phi`: the soil would shear within itself before sliding
@@ -327,7 +449,7 @@ pub fn fee(input: &FeeInput, fallback: &SingularFallback) -> FeeOutput {
         input.friction_angle,
         input.tool_friction_angle,
     );
-    let wedge = solve_beta(&t).map(|(beta, sb, cb)| factors_at(&t, beta, sb, cb));
+    let wedge = wedge_for(&t, input);
     // sin/cos(rho + delta - alpha) = sin/cos(b - a), from the shared trig unless alpha was
     // raised to -phi for the wedge or delta to -phi (the split uses the true angles).
     let split = if input.surface_angle >= -input.friction_angle
@@ -340,8 +462,9 @@ pub fn fee(input: &FeeInput, fallback: &SingularFallback) -> FeeOutput {
     fee_with_wedge(input, wedge, split, fallback)
 }
 
-/// [`fee`] for a wedge already solved by [`failure_wedge`] for the same angles (a caller
-/// that needs `beta*` before it knows the surcharge solves it once).
+/// [`fee`] for a wedge already solved by [`fee_wedge`] for the same input (a caller that
+/// needs `beta*` before it knows the surcharge solves it once; from
+/// `phi >= SEED_WEDGE_MIN_FRICTION` the wedge does not depend on the loads).
 pub fn fee_at(input: &FeeInput, wedge: Option<FailureWedge>, fallback: &SingularFallback) -> FeeOutput {
     let split = (input.blade_angle + input.tool_friction_angle - input.surface_angle).sin_cos();
     fee_with_wedge(input, wedge, split, fallback)
@@ -377,7 +500,7 @@ fn fee_with_wedge(
     if !(d > 0.0) {
         return out; // no contact, no force
     }
-    let cap = fallback.force_per_depth * (d + fallback.depth_offset);
+    let cap = fallback.force(d);
     let regular = wedge.map(|w| gamma * d * d * w.n_gamma + c * d * w.n_c + q * w.n_q + c_a * d * w.n_ca);
     let force = match regular {
         // A passive failure needs a push: a negative total (possible only with negative,
@@ -394,14 +517,42 @@ fn fee_with_wedge(
     out
 }
 
-/// The seed's tanh smoothing of the soil-tool friction and adhesion with the blade's
-/// velocity along its face (equation FEE_vel_scaling): `delta' = tanh(-C1 v.i_b) delta`,
-/// `c_a' = tanh(-C1 v.i_b) c_a`, where `i_b` points up along the blade face from the
-/// cutting edge. A blade pushed forward has `v.i_b < 0` (its face leans back), so the soil
-/// slides up the face and `delta' > 0`; `c1` is in s/m.
+/// The seed's tanh smoothing of the soil-tool friction and adhesion (equation
+/// FEE_vel_scaling): `delta' = tanh(-C1 v.i_b) delta`, `c_a' = tanh(-C1 v.i_b) c_a`, where
+/// `i_b` points up along the blade face from the cutting edge and `v.i_b` is the blade's
+/// velocity along it relative to the soil in contact; `c1` is in s/m. The seed takes the
+/// soil at rest (`v` the blade's own velocity); [`moving_tool_friction`] passes the
+/// velocity relative to the sliding wedge, `-v_rel` of [`wedge_sliding_velocity`].
 pub fn smooth_tool_friction(delta: f64, adhesion: f64, velocity_along_blade: f64, c1: f64) -> (f64, f64) {
     let k = (-c1 * velocity_along_blade).tanh();
     (k * delta, k * adhesion)
+}
+
+/// The velocity of the soil wedge relative to the blade, up along the face (`i_b`), m/s,
+/// for a blade moving at `velocity = [along travel, up]` (m/s) with failure angle `beta`.
+///
+/// The wedge moves along its failure plane, inclined `alpha + beta` to the horizontal, and
+/// stays on the face, so `v_wedge = v_blade + v_rel i_b`, which gives
+/// `v_rel = (v_x sin(alpha + beta) - v_z cos(alpha + beta)) / sin(rho + beta)`; for a blade
+/// pushed forward in flat ground `v sin(beta) / sin(rho + beta) > 0` whatever the face
+/// angle (the blade's own `v.i_b` changes sign where the face passes vertical).
+pub fn wedge_sliding_velocity(velocity: [f64; 2], surface_angle: f64, blade_angle: f64, beta: f64) -> f64 {
+    let (s, c) = (surface_angle + beta).sin_cos();
+    (velocity[0] * s - velocity[1] * c) / (blade_angle + beta).sin()
+}
+
+/// The soil-tool friction and adhesion `(delta', c_a')` for a blade moving at `velocity`
+/// (`[along travel, up]`, m/s), with tangent fade `c1` (s/m): the material's `delta` and
+/// `c_a` in `input` (those of soil sliding up the face) take the sign and fade of the
+/// wedge's sliding velocity relative to the blade, [`wedge_sliding_velocity`] on the
+/// wedge [`fee_wedge`] finds for them. Where no wedge is admissible (the singular case) the
+/// wedge is taken at `beta = 0`, the limit of the admissible side, so `(delta', c_a')` are
+/// continuous there.
+pub fn moving_tool_friction(input: &FeeInput, velocity: [f64; 2], c1: f64) -> (f64, f64) {
+    let beta = fee_wedge(input).map_or(0.0, |w| w.beta);
+    let alpha = input.surface_angle.max(-input.friction_angle); // as the wedge's
+    let v_rel = wedge_sliding_velocity(velocity, alpha, input.blade_angle, beta);
+    smooth_tool_friction(input.tool_friction_angle, input.adhesion, -v_rel, c1)
 }
 
 /// The Vortex heuristics around the FEE (seed, "Heuristic Modifications to FEE") and the
@@ -426,9 +577,10 @@ pub struct FeeHeuristics {
     pub force_scale: PiecewiseLinear,
     /// First-order filter factor `a` in [0, 1): `F_k = a F_{k-1} + (1 - a) F_new`.
     pub filter: f64,
-    /// Tangent force fade-out coefficient `C1`, s/m (see [`smooth_tool_friction`]).
+    /// Tangent force fade-out coefficient `C1`, s/m (see [`moving_tool_friction`]).
     pub tangent_fade: f64,
-    /// Singular-case reaction `C2 (d + D0)`.
+    /// Singular-case reaction `C2 (d + D0)`, ramped to 0 below `D0`
+    /// ([`SingularFallback::force`]).
     pub singular: SingularFallback,
 }
 

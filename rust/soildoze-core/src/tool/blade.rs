@@ -4,7 +4,9 @@
 //! material's heuristics and filtered; the slices sum to one wrench.
 
 use crate::particles::Particles;
-use crate::soil::fee::{failure_wedge, fee_at, smooth_tool_friction, FeeInput, ForceFilter};
+use crate::soil::fee::{
+    fee_at, fee_wedge, moving_tool_friction, FeeInput, ForceFilter, SEED_WEDGE_MIN_FRICTION,
+};
 use crate::terrain::grid::Grid;
 use crate::terrain::profile::{fit_line, ProfileSampling};
 use crate::tool::pile::{section_over, section_shape, Pile};
@@ -74,7 +76,9 @@ pub struct SliceState {
     /// Last force of the tool on the soil, along travel and up, N.
     pub force: [f64; 2],
     last_step: Option<u64>,
-    last_xy: [f64; 2],
+    last_pos: [f64; 3],
+    /// Step at which keep-alive began holding the last force.
+    held_since: Option<u64>,
     /// What the slice saw.
     pub diag: SliceDiag,
 }
@@ -88,11 +92,16 @@ pub struct FeeSampling {
     pub steps: u64,
     /// Recompute only after moving this far, m.
     pub min_distance: f64,
-    /// Keep the last force out of contact.
+    /// Keep the last force out of contact, for at most [`KEEP_ALIVE_MAX_STEPS`] steps.
     pub keep_alive: bool,
     /// ... while within this separation, m.
     pub keep_alive_separation: f64,
 }
+
+/// Keep-alive holds a slice's last force for at most this many physics steps after it left
+/// the soil (0.5 s at the default dt of 1/60 s), then lets it fade through the filter: a
+/// force held while the edge hovers within the separation limit must not outlive the cut.
+pub const KEEP_ALIVE_MAX_STEPS: u64 = 30;
 
 /// The soil's wrench on the blade.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -134,7 +143,8 @@ impl Blade {
             filter: ForceFilter::new(filter),
             force: [0.0; 2],
             last_step: None,
-            last_xy: [0.0; 2],
+            last_pos: [0.0; 3],
+            held_since: None,
             diag: SliceDiag::default(),
         };
         Self { width, height, thickness, slices: vec![state; n], sampling, step: 0 }
@@ -162,6 +172,7 @@ impl Blade {
             s.filter.reset();
             s.force = [0.0; 2];
             s.last_step = None;
+            s.held_since = None;
             s.diag = SliceDiag::default();
         }
         self.step = 0;
@@ -183,7 +194,8 @@ impl Blade {
         let f = pose.forward();
         let lat = pose.lateral();
         let face = pose.face();
-        let v_along_face = velocity[0] * face[0] + velocity[1] * face[1] + velocity[2] * face[2];
+        // Velocity in the plane of the cut: along travel, up.
+        let v_cut = [velocity[0] * f[0] + velocity[1] * f[1], velocity[2]];
         let w_s = self.slice_width();
         let mut wrench = BladeWrench::default();
         let step = self.step;
@@ -191,33 +203,25 @@ impl Blade {
         for k in 0..self.slices.len() {
             let xy = self.slice_xy(pose, k);
             let s = &self.slices[k];
-            let moved = s.last_xy.iter().zip(&xy).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            // Vertical motion changes the cut as much as horizontal motion does.
+            let pos = [xy[0], xy[1], pose.edge[2]];
+            let moved = s.last_pos.iter().zip(&pos).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
             let due = match s.last_step {
                 None => true,
                 Some(last) => step - last >= self.sampling.steps && moved >= self.sampling.min_distance,
             };
             if due {
-                self.update_slice(
-                    k,
-                    xy,
-                    pose,
-                    v_along_face,
-                    velocity[2],
-                    grid,
-                    materials,
-                    (pile, particles),
-                    w_s,
-                    step,
-                );
+                self.update_slice(k, xy, pose, v_cut, grid, materials, (pile, particles), w_s, step);
             }
             let [fx, fz] = self.slices[k].force;
             let force = [fx * f[0], fx * f[1], fz];
             for (acc, v) in wrench.force.iter_mut().zip(force) {
                 *acc += v;
             }
-            // The force on the blade acts a third of the way up the submerged face.
+            // The force on the blade acts a third of the way up the submerged face, which is
+            // no longer than the face (d / sin(rho) grows without bound as rho nears pi).
             let d = self.slices[k].diag.depth.max(0.0);
-            let up = d / self.slices[k].diag.rho.sin().max(1e-6) / 3.0;
+            let up = (d / self.slices[k].diag.rho.sin().max(1e-6)).min(self.height) / 3.0;
             let o = self.slice_offset(k);
             let r = [o * lat[0] + up * face[0], o * lat[1] + up * face[1], up * face[2]];
             let fb = [-force[0], -force[1], -force[2]];
@@ -234,8 +238,7 @@ impl Blade {
         k: usize,
         xy: [f64; 2],
         pose: &BladePose,
-        v_along_face: f64,
-        v_up: f64,
+        v_cut: [f64; 2],
         grid: &Grid,
         materials: &[SceneMaterial],
         (pile, particles): (&Pile, Option<&Particles>),
@@ -252,13 +255,18 @@ impl Blade {
         let rho = (pose.angle + alpha).clamp(1e-3, std::f64::consts::PI - 1e-3);
         let slice = &mut self.slices[k];
         slice.last_step = Some(step);
-        slice.last_xy = xy;
+        slice.last_pos = [xy[0], xy[1], pose.edge[2]];
         if depth <= 0.0
             && sampling.keep_alive
             && -dv <= sampling.keep_alive_separation
             && slice.diag.depth > 0.0
         {
-            return; // keep-alive: the last force stands
+            let since = *slice.held_since.get_or_insert(step);
+            if step - since < KEEP_ALIVE_MAX_STEPS {
+                return; // keep-alive: the last force stands
+            }
+        } else {
+            slice.held_since = None;
         }
         // The soil being cut: the layer at mid-depth of the cut, just ahead of the edge.
         let ahead = [xy[0] + sampling.profile.start * f[0], xy[1] + sampling.profile.start * f[1]];
@@ -271,15 +279,25 @@ impl Blade {
             return;
         };
         let m = &materials[layer.material as usize];
+        slice.filter.factor = m.heuristics.filter; // the soil being cut's own filter
         let props = m.material.properties(layer.void_ratio);
-        let (delta, adhesion) = smooth_tool_friction(
-            m.tool_friction_angle,
-            props.adhesion,
-            v_along_face,
-            m.heuristics.tangent_fade,
-        );
         let phi = props.friction_angle;
-        let wedge = failure_wedge(rho, alpha, phi, delta);
+        let mut input = FeeInput {
+            depth,
+            blade_angle: rho,
+            surface_angle: alpha,
+            friction_angle: phi,
+            cohesion: props.cohesion,
+            unit_weight: props.unit_weight,
+            tool_friction_angle: m.tool_friction_angle,
+            adhesion: props.adhesion,
+            surcharge: 0.0,
+        };
+        let (delta, adhesion) = moving_tool_friction(&input, v_cut, m.heuristics.tangent_fade);
+        input.tool_friction_angle = delta;
+        input.adhesion = adhesion;
+        // Q needs the wedge's top length, so the wedge is solved first without it.
+        let wedge = fee_wedge(&input);
         // Q: the pile's weight over the wedge's top, L1 = d (cot rho + cot beta).
         let l1 = wedge.map_or(0.0, |w| depth.max(0.0) * (1.0 / rho.tan() + 1.0 / w.beta.tan()));
         let q = match particles {
@@ -288,19 +306,11 @@ impl Blade {
             None => pile_surcharge(pile, k, materials, w_s, l1),
         };
         let surcharge = m.heuristics.surcharge_factor * q;
-        let input = FeeInput {
-            depth,
-            blade_angle: rho,
-            surface_angle: alpha,
-            friction_angle: phi,
-            cohesion: props.cohesion,
-            unit_weight: props.unit_weight,
-            tool_friction_angle: delta,
-            adhesion,
-            surcharge,
-        };
+        input.surcharge = surcharge;
+        // Below SEED_WEDGE_MIN_FRICTION the wedge also weighs the surcharge's term.
+        let wedge = if surcharge > 0.0 && phi < SEED_WEDGE_MIN_FRICTION { fee_wedge(&input) } else { wedge };
         let out = fee_at(&input, wedge, &m.heuristics.singular);
-        let (fx, fz) = m.heuristics.slice_force(&out, depth, rho, w_s, layer.void_ratio, v_up);
+        let (fx, fz) = m.heuristics.slice_force(&out, depth, rho, w_s, layer.void_ratio, v_cut[1]);
         slice.force = slice.filter.update(fx, fz);
         let d = depth.max(0.0);
         slice.diag = SliceDiag {

@@ -271,3 +271,195 @@ fn root_at_the_interval_end_gives_finite_factors() {
         .unwrap();
     assert!([w.beta, w.n_gamma, w.n_c, w.n_q, w.n_ca].iter().all(|v| v.is_finite()), "{w:?}");
 }
+
+/// The seed's total force at failure angle `beta`, from [`factors`] (the seed's
+/// FEE_coeff), for an independent minimisation.
+fn force_at(beta: f64, i: &FeeInput) -> f64 {
+    let w = factors(beta, i.blade_angle, i.surface_angle, i.friction_angle, i.tool_friction_angle);
+    let d = i.depth;
+    i.unit_weight * d * d * w.n_gamma + i.cohesion * d * w.n_c + i.surcharge * w.n_q + i.adhesion * d * w.n_ca
+}
+
+#[test]
+fn smooth_vertical_wall_in_purely_cohesive_soil_gives_tresca() {
+    // phi = 0, delta = 0, rho = 90 deg, alpha = 0, q = 0: P = gamma d^2 / 2 + 2 c d on a
+    // failure plane at 45 deg. The seed's argmin N_gamma is degenerate here (N_gamma = 1/2
+    // for every beta) and used to run to beta = 0 and the cap.
+    for (d, c, gamma) in [(0.2, 50e3, 18e3), (0.1, 30e3, 17e3), (0.5, 5e3, 20e3), (0.05, 200e3, 15e3)] {
+        let mut i = input(d, PI / 2.0, 0.0, 0.0, 0.0);
+        i.cohesion = c;
+        i.unit_weight = gamma;
+        let out = fee(&i, &SingularFallback::default());
+        let tresca = 0.5 * gamma * d * d + 2.0 * c * d;
+        assert!(!out.singular, "d={d}: {out:?}");
+        assert!((out.force - tresca).abs() < 0.01 * tresca, "d={d}: {} vs Tresca {tresca}", out.force);
+        assert!((out.beta - PI / 4.0).abs() < 1e-9, "beta {}", out.beta);
+    }
+}
+
+#[test]
+fn rough_blade_in_frictionless_soil_is_regular_and_least_resistance() {
+    // phi = 0 with delta > 0: N_gamma rises from beta = 0, so the seed's beta* was 1e-12
+    // and the force the 750 kN/m cap, flagged singular with delta + rho + phi = 95 deg.
+    let (d, c, gamma) = (0.2, 50e3, 18e3);
+    let tresca = 0.5 * gamma * d * d + 2.0 * c * d;
+    for (rho_deg, delta_deg, alpha_deg, ca, q) in [
+        (80.0, 15.0, 0.0, 0.0, 0.0),
+        (80.0, 15.0, 0.0, 20e3, 3e3),
+        (60.0, 10.0, 5.0, 5e3, 0.0),
+        (110.0, 20.0, 0.0, 0.0, 1e3),
+        (70.0, 20.0, 8.0, 0.0, 0.0),
+        (90.0, 30.0, 10.0, 10e3, 0.0),
+    ] {
+        let mut i = input(d, rho_deg * DEG, alpha_deg * DEG, 0.0, delta_deg * DEG);
+        i.cohesion = c;
+        i.unit_weight = gamma;
+        i.adhesion = ca;
+        i.surcharge = q;
+        let out = fee(&i, &SingularFallback::default());
+        assert!(!out.singular && out.force.is_finite(), "rho={rho_deg}: {out:?}");
+        // The upper-bound principle: the least force over every admissible failure plane,
+        // found here by golden section on the seed's factors.
+        let hi = PI - (delta_deg + rho_deg) * DEG;
+        let best = golden_min(|b| force_at(b, &i), 1e-6, hi - 1e-6);
+        let least = force_at(best, &i);
+        assert!((out.force - least).abs() < 1e-9 * least, "rho={rho_deg}: {} vs {least}", out.force);
+        assert!((out.beta - best).abs() < 1e-5, "rho={rho_deg}: beta {} vs {best}", out.beta);
+    }
+    // The right order: a rough wall leaning back 10 deg resists a little more than a smooth
+    // vertical one.
+    let mut i = input(d, 80.0 * DEG, 0.0, 0.0, 15.0 * DEG);
+    i.cohesion = c;
+    i.unit_weight = gamma;
+    let f = fee(&i, &SingularFallback::default()).force;
+    assert!(f > tresca && f < 1.25 * tresca, "{f} vs Tresca {tresca}");
+}
+
+#[test]
+fn force_is_continuous_in_phi_from_zero_to_ten_degrees() {
+    // rho = 80 deg, delta = 15 deg: from the least-force wedge at phi = 0 to the seed's at 5
+    // deg, no singular flag and no step of more than 10 % per 0.5 deg (nor 1 % per 0.01 deg).
+    // (Without cohesion both wedges are argmin N_gamma, whose minimum rises like sqrt(phi)
+    // from phi = 0: 85.3 to 94.0 N/m over the first half degree, the seed's own FEE.)
+    let fb = SingularFallback::default();
+    for (c, ca, gamma, q) in
+        [(30e3, 10e3, 18e3, 0.0), (2e3, 0.0, 17e3, 0.0), (50e3, 0.0, 18e3, 0.0), (15e3, 2e3, 18e3, 2e3)]
+    {
+        let at = |phi_deg: f64| {
+            let mut i = input(0.1, 80.0 * DEG, 0.0, phi_deg * DEG, 15.0 * DEG);
+            (i.cohesion, i.adhesion, i.unit_weight, i.surcharge) = (c, ca, gamma, q);
+            fee(&i, &fb)
+        };
+        for (step, tol) in [(0.5, 0.10), (0.01, 0.01)] {
+            let n = (10.0 / step) as usize;
+            let mut prev = at(0.0);
+            for k in 1..=n {
+                let now = at(k as f64 * step);
+                assert!(!prev.singular && !now.singular, "c={c} phi={}: singular", k as f64 * step);
+                let jump = (now.force - prev.force).abs() / prev.force.min(now.force);
+                assert!(jump < tol, "c={c} phi={}: {} -> {}", k as f64 * step, prev.force, now.force);
+                prev = now;
+            }
+        }
+    }
+}
+
+#[test]
+fn fee_keeps_the_seeds_failure_angle_from_five_degrees() {
+    // Where argmin N_gamma is well posed the FEE is the seed's, whatever the loads.
+    for phi_deg in [5.0, 5.5, 10.0, 30.0, 45.0] {
+        for (rho_deg, alpha_deg, delta_deg) in [(80.0, 0.0, 15.0), (60.0, 3.0, 5.0), (100.0, -2.0, 20.0)] {
+            let mut i = input(0.3, rho_deg * DEG, alpha_deg * DEG, phi_deg * DEG, delta_deg * DEG);
+            (i.cohesion, i.adhesion, i.surcharge) = (50e3, 10e3, 5e3);
+            let seed = failure_wedge(i.blade_angle, i.surface_angle, i.friction_angle, i.tool_friction_angle);
+            assert_eq!(fee_wedge(&i), seed, "phi={phi_deg} rho={rho_deg}");
+            assert_eq!(fee(&i, &SingularFallback::default()).beta, seed.unwrap().beta);
+        }
+    }
+}
+
+#[test]
+fn singular_force_goes_to_zero_with_depth() {
+    let fb = SingularFallback::default();
+    // delta + rho + phi = 190 deg: no wedge is admissible.
+    let singular = |d: f64| fee(&input(d, 130.0 * DEG, 0.0, 40.0 * DEG, 20.0 * DEG), &fb);
+    let shallow = singular(1e-4);
+    assert!(shallow.singular && shallow.force > 0.0 && shallow.force < 2_000.0, "{shallow:?}");
+    // Continuous at D0, the seed's C2 (d + D0) from there on.
+    let d0 = fb.depth_offset;
+    assert!((singular(d0 * (1.0 - 1e-12)).force - singular(d0).force).abs() < 1e-3);
+    assert!((singular(0.3).force - fb.force_per_depth * (0.3 + d0)).abs() < 1e-6);
+    // F -> 0 as d -> 0 in every regime: singular, regular with a surcharge on the wedge
+    // (Q N_Q > 0 at d = 0+), frictionless cohesive soil.
+    let mut surcharged = input(0.0, 80.0 * DEG, 0.0, 30.0 * DEG, 15.0 * DEG);
+    surcharged.surcharge = 2e4;
+    let mut cohesive = input(0.0, 80.0 * DEG, 0.0, 0.0, 15.0 * DEG);
+    cohesive.cohesion = 50e3;
+    for base in [input(0.0, 130.0 * DEG, 0.0, 40.0 * DEG, 20.0 * DEG), surcharged, cohesive] {
+        let mut prev = f64::INFINITY;
+        for d in [1e-2, 1e-3, 1e-4, 1e-6, 1e-9, 1e-12] {
+            let f = fee(&FeeInput { depth: d, ..base }, &fb).force;
+            assert!(f <= 2.0 * fb.force_per_depth * d + 1e-12 && f <= prev, "{base:?} d={d}: {f}");
+            prev = f;
+        }
+    }
+}
+
+#[test]
+fn wedge_slides_up_the_face_whatever_the_face_angle() {
+    let (sand, v) = (input(0.1, 0.0, 0.0, 36.0 * DEG, 20.0 * DEG), 0.5);
+    for face_deg in [60.0, 85.0, 89.0, 90.0, 91.0, 106.0, 120.0] {
+        let i = FeeInput { blade_angle: face_deg * DEG, ..sand };
+        let beta = fee_wedge(&i).unwrap().beta;
+        let v_rel = wedge_sliding_velocity([v, 0.0], 0.0, i.blade_angle, beta);
+        assert!((v_rel - v * beta.sin() / (i.blade_angle + beta).sin()).abs() < 1e-12 && v_rel > 0.0);
+        // Pushed forward the friction keeps its sign through vertical (the seed's v.i_b
+        // flips it at 90 deg).
+        // (Far forward the wedge thins and its sliding slows into the tanh's fade.)
+        let (delta, _) = moving_tool_friction(&i, [v, 0.0], 100.0);
+        let tol = if face_deg <= 91.0 { 1e-9 } else { 0.05 };
+        assert!((delta / (20.0 * DEG) - 1.0).abs() < tol, "face {face_deg}: delta {delta}");
+    }
+    // A vertical blade pushed down: the soil slides up the face; pulled up: down it.
+    let i = FeeInput { blade_angle: PI / 2.0, ..sand };
+    assert!(moving_tool_friction(&i, [0.0, -0.5], 100.0).0 > 0.19 * 20.0 * DEG);
+    assert!(moving_tool_friction(&i, [0.0, 0.5], 100.0).0 < -0.19 * 20.0 * DEG);
+    // The blade's own velocity along the face agrees where the face leans back and the
+    // soil barely moves (a thin wedge on a blade pushed down).
+    let w = [0.0, -1.0];
+    let beta = fee_wedge(&FeeInput { blade_angle: 70.0 * DEG, ..sand }).unwrap().beta;
+    let v_rel = wedge_sliding_velocity(w, 0.0, 70.0 * DEG, beta);
+    assert!((v_rel - beta.cos() / (70.0 * DEG + beta).sin()).abs() < 1e-12);
+}
+
+#[test]
+fn face_angle_sweep_force_rises_for_every_preset() {
+    // Each preset at its relative density, 0.1 m deep, pushed forward at 0.5 m/s, the face
+    // from 70 to 110 deg: the FEE with the friction of the sliding wedge never falls (the
+    // seed's v.i_b halved it past vertical).
+    use crate::soil::material::SoilMaterial;
+    for name in SoilMaterial::preset_names() {
+        let m = SoilMaterial::preset(name).unwrap();
+        let h = m.fee_heuristics();
+        let p = m.properties(m.void_ratio_at(m.density.relative_density));
+        let mut prev = 0.0;
+        for k in 0..=80 {
+            let rho = (70.0 + 0.5 * k as f64) * DEG;
+            let mut i = FeeInput {
+                depth: 0.1,
+                blade_angle: rho,
+                surface_angle: 0.0,
+                friction_angle: p.friction_angle,
+                cohesion: p.cohesion,
+                unit_weight: p.unit_weight,
+                tool_friction_angle: p.tool_friction_angle,
+                adhesion: p.adhesion,
+                surcharge: 0.0,
+            };
+            (i.tool_friction_angle, i.adhesion) = moving_tool_friction(&i, [0.5, 0.0], h.tangent_fade);
+            let out = fee(&i, &h.singular);
+            assert!(out.force >= 0.99 * prev, "{name} at {} deg: {prev} -> {}", rho / DEG, out.force);
+            prev = out.force;
+        }
+    }
+}
