@@ -4,10 +4,12 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use proptest::prelude::*;
 use soildoze_core::assets;
-use soildoze_core::rig::{BladeRig, RigCommand};
+use soildoze_core::rig::{BladeRig, RigCommand, RigProfile};
 use soildoze_core::scene::{OverrideValue, Scene};
 use soildoze_core::soil::fee::{factors, fee, FeeInput, FeeOutput, SingularFallback};
 use soildoze_core::soil::material::SoilMaterial;
+use soildoze_core::tool::blade::{BladePose, KEEP_ALIVE_MAX_STEPS};
+use soildoze_core::world::SoilWorld;
 
 const FB: SingularFallback = SingularFallback { force_per_depth: 5.0e6, depth_offset: 0.05 };
 
@@ -179,4 +181,94 @@ fn rig_force_rises_with_the_face_angle_through_vertical_for_every_preset() {
             prev = f;
         }
     }
+}
+
+/// blade_fee with `extra` lines appended to its `[fee]` table (its last) and surcharge off.
+fn blade_fee_with(extra: &str, layers: Option<&str>) -> Scene {
+    let mut text = assets::get("blade_fee.toml").unwrap().to_owned();
+    assert!(text.trim_end().ends_with("move_up_pressure_pa = 0.0"), "blade_fee's [fee] is no longer last");
+    if let Some(layers) = layers {
+        let one = "[[soil.layers]]\nmaterial = \"sand\"\n";
+        assert!(text.contains(one));
+        text = text.replace(one, layers);
+    }
+    text.push_str(extra);
+    let off = [("surcharge_factor".to_owned(), OverrideValue::Float(0.0))];
+    Scene::from_toml(&text, "blade_fee (test)", &off).unwrap()
+}
+
+fn profile(parts: &[(usize, f64)]) -> RigProfile {
+    let mut p = RigProfile::default();
+    for &(n, depth) in parts {
+        p.depth.extend(std::iter::repeat(depth).take(n));
+        p.speed.extend(std::iter::repeat(0.5).take(n));
+        p.blade_angle.extend(std::iter::repeat(80f64.to_radians()).take(n));
+    }
+    p
+}
+
+#[test]
+fn keep_alive_holds_the_last_force_for_a_bounded_time() {
+    // Cut 0.1 m deep for 1 s, then hover 5 cm above the ground, inside the separation limit,
+    // for 2 s: the last force is held for KEEP_ALIVE_MAX_STEPS steps, then fades.
+    let scene = blade_fee_with("keep_alive = true\nkeep_alive_separation_m = 0.2\n", None);
+    let mut rig = BladeRig::new(&scene, 0, None).unwrap();
+    let (s, _, _) = rig.run_profile(&profile(&[(60, 0.1), (120, -0.05)])).unwrap();
+    let cut = s.fx[59];
+    assert!(cut > 1000.0, "{cut}");
+    let held = KEEP_ALIVE_MAX_STEPS as usize;
+    assert!(s.fx[60..60 + held].iter().all(|&f| f == cut), "{:?}", &s.fx[55..60 + held]);
+    assert!(s.fx[60 + held] < 0.75 * cut && s.fx[179].abs() < 1e-9 * cut, "{:?}", &s.fx[60 + held..]);
+}
+
+#[test]
+fn each_slice_filters_with_the_material_it_cuts() {
+    // A 2 cm sand crust (material 0, filter 0.5) over sand without a filter: the 0.2 m cut
+    // is in the lower material, so a change of depth passes at once.
+    let sand = assets::get("soils/sand.toml").unwrap();
+    assert!(sand.contains("force_filter = 0.5"));
+    let dir = std::env::temp_dir().join(format!("soildoze-fee-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("unfiltered_sand.toml");
+    std::fs::write(&path, sand.replace("force_filter = 0.5", "force_filter = 0.0")).unwrap();
+    let layers = |lower: &str| {
+        format!("[[soil.layers]]\nmaterial = \"sand\"\nthickness_m = 0.02\n\n[[soil.layers]]\nmaterial = {lower:?}\n")
+    };
+    // Step 60 lifts the edge 5 cm in one step (3 m/s up: the wedge slides down the face);
+    // from step 61 the cut is steady again.
+    let run = |lower: &str| {
+        let mut rig = BladeRig::new(&blade_fee_with("", Some(&layers(lower))), 0, None).unwrap();
+        rig.run_profile(&profile(&[(60, 0.25), (60, 0.2)])).unwrap().0.fx
+    };
+    let fx = run(&path.to_string_lossy());
+    assert!((fx[61] - fx[62]).abs() < 1e-9 * fx[62], "{:?}", &fx[59..63]);
+    // The control: the same cut in filtered sand settles over several steps.
+    let fx = run("sand");
+    assert!((fx[61] - fx[62]).abs() > 0.01 * fx[62], "{:?}", &fx[59..63]);
+}
+
+#[test]
+fn vertical_motion_counts_towards_the_resampling_distance() {
+    // Resampled only after moving 5 cm: a blade pushed 10 cm straight down must resample.
+    let scene = blade_fee_with("min_sampling_distance_m = 0.05\n", None);
+    let mut world = SoilWorld::new(&scene, 0, None).unwrap();
+    let mut pose = BladePose { edge: [1.0, 0.0, -0.1], yaw: 0.0, angle: 80f64.to_radians() };
+    let at_01 = world.step(pose, [0.0, 0.0, 0.0]).wrench.force[0];
+    pose.edge[2] = -0.2;
+    let at_02 = world.step(pose, [0.0, 0.0, -6.0]).wrench.force[0];
+    assert!(world.blade.slices.iter().all(|k| (k.diag.depth - 0.2).abs() < 1e-9));
+    assert!(at_02 > 1.5 * at_01, "{at_01} -> {at_02}");
+}
+
+#[test]
+fn lever_arm_is_bounded_by_the_face() {
+    // Face 160 deg from the horizontal, 0.3 m deep: d / sin(rho) = 0.88 m, more than the
+    // 0.6 m face. The soil's pitch moment about the edge is at most |F| h / 3.
+    let scene = blade_fee_with("", None);
+    let mut world = SoilWorld::new(&scene, 0, None).unwrap();
+    let pose = BladePose { edge: [1.0, 0.0, -0.3], yaw: 0.0, angle: 160f64.to_radians() };
+    let w = world.step(pose, [0.5, 0.0, 0.0]).wrench;
+    let f = w.force[0].hypot(w.force[2]);
+    let h = world.blade.height;
+    assert!(f > 0.0 && w.torque[1].abs() <= f * h / 3.0 * (1.0 + 1e-12), "{w:?}");
 }
