@@ -549,10 +549,36 @@ pub fn wedge_sliding_velocity(velocity: [f64; 2], surface_angle: f64, blade_angl
 /// wedge is taken at `beta = 0`, the limit of the admissible side, so `(delta', c_a')` are
 /// continuous there.
 pub fn moving_tool_friction(input: &FeeInput, velocity: [f64; 2], c1: f64) -> (f64, f64) {
-    let beta = fee_wedge(input).map_or(0.0, |w| w.beta);
+    smoothed_tool_friction(input, fee_wedge(input), velocity, c1)
+}
+
+/// [`moving_tool_friction`] on the FEE's wedge `wedge` for the material's friction.
+#[inline]
+fn smoothed_tool_friction(
+    input: &FeeInput,
+    wedge: Option<FailureWedge>,
+    velocity: [f64; 2],
+    c1: f64,
+) -> (f64, f64) {
+    let beta = wedge.map_or(0.0, |w| w.beta);
     let alpha = input.surface_angle.max(-input.friction_angle); // as the wedge's
     let v_rel = wedge_sliding_velocity(velocity, alpha, input.blade_angle, beta);
     smooth_tool_friction(input.tool_friction_angle, input.adhesion, -v_rel, c1)
+}
+
+/// [`moving_tool_friction`] applied: `input` with `delta'` and `c_a'` in place, and the
+/// FEE's wedge for it ([`fee_wedge`]). Where the fade leaves them as they were (a wedge
+/// sliding faster than several `1/C1` saturates the tanh) the wedge that decided the
+/// direction is the one, so it is solved once.
+pub fn moving_wedge(input: &FeeInput, velocity: [f64; 2], c1: f64) -> (FeeInput, Option<FailureWedge>) {
+    let first = fee_wedge(input);
+    let (delta, adhesion) = smoothed_tool_friction(input, first, velocity, c1);
+    let moving = FeeInput { tool_friction_angle: delta, adhesion, ..*input };
+    if delta == input.tool_friction_angle && adhesion == input.adhesion {
+        (moving, first)
+    } else {
+        (moving, fee_wedge(&moving))
+    }
 }
 
 /// The Vortex heuristics around the FEE (seed, "Heuristic Modifications to FEE") and the

@@ -4,9 +4,7 @@
 //! material's heuristics and filtered; the slices sum to one wrench.
 
 use crate::particles::Particles;
-use crate::soil::fee::{
-    fee_at, fee_wedge, moving_tool_friction, FeeInput, ForceFilter, SEED_WEDGE_MIN_FRICTION,
-};
+use crate::soil::fee::{fee_at, fee_wedge, moving_wedge, FeeInput, ForceFilter, SEED_WEDGE_MIN_FRICTION};
 use crate::terrain::grid::Grid;
 use crate::terrain::profile::{fit_line, ProfileSampling};
 use crate::tool::pile::{section_over, section_shape, Pile};
@@ -282,7 +280,7 @@ impl Blade {
         slice.filter.factor = m.heuristics.filter; // the soil being cut's own filter
         let props = m.material.properties(layer.void_ratio);
         let phi = props.friction_angle;
-        let mut input = FeeInput {
+        let material_input = FeeInput {
             depth,
             blade_angle: rho,
             surface_angle: alpha,
@@ -293,11 +291,9 @@ impl Blade {
             adhesion: props.adhesion,
             surcharge: 0.0,
         };
-        let (delta, adhesion) = moving_tool_friction(&input, v_cut, m.heuristics.tangent_fade);
-        input.tool_friction_angle = delta;
-        input.adhesion = adhesion;
-        // Q needs the wedge's top length, so the wedge is solved first without it.
-        let wedge = fee_wedge(&input);
+        // delta and c_a take the direction of the wedge's sliding; Q needs the wedge's top
+        // length, so the wedge is solved first without it.
+        let (mut input, wedge) = moving_wedge(&material_input, v_cut, m.heuristics.tangent_fade);
         // Q: the pile's weight over the wedge's top, L1 = d (cot rho + cot beta).
         let l1 = wedge.map_or(0.0, |w| depth.max(0.0) * (1.0 / rho.tan() + 1.0 / w.beta.tan()));
         let q = match particles {
@@ -326,10 +322,10 @@ impl Blade {
                 props.unit_weight * d * d * out.n_gamma,
                 props.cohesion * d * out.n_c,
                 surcharge * out.n_q,
-                adhesion * d * out.n_ca,
+                input.adhesion * d * out.n_ca,
             ],
-            delta,
-            adhesion,
+            delta: input.tool_friction_angle,
+            adhesion: input.adhesion,
         };
     }
 }

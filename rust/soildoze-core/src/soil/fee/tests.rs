@@ -458,6 +458,14 @@ fn face_angle_sweep_force_rises_for_every_preset() {
             };
             (i.tool_friction_angle, i.adhesion) = moving_tool_friction(&i, [0.5, 0.0], h.tangent_fade);
             let out = fee(&i, &h.singular);
+            // The blade's path: the same force from the wedge moving_wedge solved.
+            let (moving, wedge) = moving_wedge(
+                &FeeInput { tool_friction_angle: p.tool_friction_angle, adhesion: p.adhesion, ..i },
+                [0.5, 0.0],
+                h.tangent_fade,
+            );
+            let by_parts = fee_at(&moving, wedge, &h.singular);
+            assert_eq!((moving, by_parts.force, by_parts.beta), (i, out.force, out.beta));
             assert!(out.force >= 0.99 * prev, "{name} at {} deg: {prev} -> {}", rho / DEG, out.force);
             prev = out.force;
         }
