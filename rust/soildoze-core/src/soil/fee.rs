@@ -67,6 +67,8 @@
 //!   `gamma d^2 / 2 + 2 c d` on a smooth vertical wall; between, `beta` moves from one to
 //!   the other with a smoothstep weight in `phi`, so `F` is continuous in `phi`.
 //!   [`failure_wedge`] stays the seed's `argmin N_gamma`; [`fee_wedge`] is the FEE's.
+//!   (Not covered: a surface falling at `alpha -> -phi` with `phi >= 5 deg` degenerates the
+//!   same way, `alpha + phi` playing `phi`'s part; it keeps the seed's wedge.)
 //! - **Direction of the soil-tool friction.** The seed smooths `delta` and `c_a` with
 //!   `tanh(-C1 v.i_b)`, the blade's velocity along its own face, which changes sign where
 //!   the face passes vertical although the wedge still slides up it: the friction flipped

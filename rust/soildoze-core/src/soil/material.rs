@@ -56,11 +56,14 @@ pub struct FeeSection {
     pub force_scale_table: PiecewiseLinear,
     /// Force filter factor `a`, in [0, 1).
     pub force_filter: f64,
-    /// Tangent force fade-out coefficient `C1`, s/m.
+    /// Tangent force fade-out coefficient `C1`, s/m: the soil-tool friction and adhesion
+    /// scale with `tanh(C1 v_rel)`, `v_rel` the wedge's sliding up the face relative to the
+    /// blade (`soil::fee::moving_tool_friction`).
     pub tangent_fade_s_per_m: f64,
     /// Singular-case reaction slope `C2`, N/m per m of depth.
     pub singular_force_per_depth_n_m2: f64,
-    /// Singular-case depth offset `D0`, m.
+    /// Singular-case depth offset `D0`, m: the reaction is `C2 (d + D0)` from `d = D0` on
+    /// and `2 C2 d` below, so it vanishes with the depth (`soil::fee::SingularFallback`).
     pub singular_depth_offset_m: f64,
 }
 
