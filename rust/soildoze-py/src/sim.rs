@@ -175,6 +175,13 @@ impl PySim {
                 format!("action: expected finite values, got {v} at index {i}"),
             ));
         }
+        if self.task.last().terminated {
+            return Err(errors::raise(
+                py,
+                &t.base,
+                "step: the episode has terminated; call reset() before stepping again".to_owned(),
+            ));
+        }
         let a = [action[0], action[1]];
         let task = &mut self.task;
         let (step, info) = guarded(py, "step", || {

@@ -10,7 +10,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::assets;
-use crate::config::Validate;
+use std::ops::Bound;
+
+use crate::config::{ensure, FieldError, Validate};
 use crate::error::{SimError, SimResult};
 
 /// The grid: extent, resolution and bedrock.
@@ -232,6 +234,23 @@ pub struct Scene {
     pub task: Option<crate::config::TaskConfig>,
 }
 
+/// The most state one episode may hold, bytes (2 GiB): far above any task scene (the
+/// 23 x 4 m lane at 0.1 m holds about 1 MB), low enough that a wrong cell size is refused
+/// before it allocates. A reset builds the new episode before the old one is dropped, so
+/// the peak is up to twice this.
+pub const STATE_BUDGET_BYTES: f64 = 2.0 * GIB;
+const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+/// Bytes per cell besides its layers: bedrock, surface and solids (f64 each), the column's
+/// vector, the allocator's share.
+const BYTES_PER_CELL: f64 = 64.0;
+/// Bytes per layer of a column.
+const BYTES_PER_LAYER: f64 = 32.0;
+/// Bytes per particle: positions, velocities, previous positions, material, solids, ages,
+/// hash entries.
+const BYTES_PER_PARTICLE: f64 = 160.0;
+/// Largest blade dimension and FEE profile reach, m.
+const MAX_TOOL_M: f64 = 20.0;
+
 /// An override's value, as Python or a command line gives it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum OverrideValue {
@@ -270,8 +289,7 @@ impl Scene {
         }
         let looks_like_path = name_or_path.ends_with(".toml") || name_or_path.contains('/');
         if looks_like_path {
-            let text = std::fs::read_to_string(name_or_path)
-                .map_err(|e| SimError::Io { path: name_or_path.to_owned(), message: e.to_string() })?;
+            let text = assets::read_file(name_or_path)?;
             return Ok((text, name_or_path.to_owned()));
         }
         Err(SimError::NotFound {
@@ -364,6 +382,19 @@ impl Scene {
                 ),
             ));
         }
+        let estimate = self.state_bytes_estimate();
+        if estimate > STATE_BUDGET_BYTES {
+            return Err(err(
+                "grid.cell_size_m",
+                format!(
+                    "expected a scene whose state fits in {:.0} GiB, got an estimated {:.1} GiB ({cells} cells of {} strata{})",
+                    STATE_BUDGET_BYTES / GIB,
+                    estimate / GIB,
+                    self.soil.layers.len(),
+                    if self.particles.is_some() { ", with particles" } else { "" }
+                ),
+            ));
+        }
         self.terrain.validate().map_err(|m| err("terrain", m))?;
         if self.soil.layers.is_empty() {
             return Err(err("soil.layers", "expected at least one stratum, got none".into()));
@@ -390,9 +421,14 @@ impl Scene {
             }
         }
         let b = &self.blade;
-        positive("blade.width_m", b.width_m)?;
-        positive("blade.height_m", b.height_m)?;
-        positive("blade.thickness_m", b.thickness_m)?;
+        // Far beyond any earthmoving blade, low enough that a typo cannot ask for a blade
+        // wider than any grid's run time allows.
+        let within =
+            |field: &str, v: f64, hi: f64| ensure(field, v, (Bound::Excluded(0.0), Bound::Included(hi)));
+        let bound = |r: Result<(), FieldError>| r.map_err(|e| err(&e.field, e.message));
+        bound(within("blade.width_m", b.width_m, MAX_TOOL_M))?;
+        bound(within("blade.height_m", b.height_m, MAX_TOOL_M))?;
+        bound(within("blade.thickness_m", b.thickness_m, 1.0))?;
         if !(b.angle_deg > 20.0 && b.angle_deg < 160.0) {
             return Err(err(
                 "blade.angle_deg",
@@ -406,7 +442,8 @@ impl Scene {
             return Err(err("blade.start_x_m", format!("expected a finite x, got {}", b.start_x_m)));
         }
         let f = &self.fee;
-        positive("fee.cutoff_distance_m", f.cutoff_distance_m)?;
+        // The profile ahead is sampled every cell up to the cutoff: bounded like the blade.
+        bound(within("fee.cutoff_distance_m", f.cutoff_distance_m, MAX_TOOL_M))?;
         nonneg("fee.weight_lambda", f.weight_lambda)?;
         nonneg("fee.sample_spacing_m", f.sample_spacing_m)?;
         nonneg("fee.profile_start_m", f.profile_start_m)?;
@@ -464,6 +501,15 @@ impl Scene {
         if let Some(p) = &self.particles {
             p.validate().map_err(|e| err(&e.field, e.message))?;
         }
+        if let Some(v) = &self.vehicle {
+            for (field, x) in [
+                ("vehicle.start_x_m", v.start_x_m),
+                ("vehicle.start_y_m", v.start_y_m),
+                ("vehicle.yaw_deg", v.yaw_deg),
+            ] {
+                bound(ensure(field, x, ..))?;
+            }
+        }
         if let Some(t) = &self.task {
             t.validate().map_err(|e| err(&e.field, e.message))?;
         }
@@ -484,6 +530,19 @@ impl Scene {
             field: "scene".into(),
             message: e.to_string(),
         })
+    }
+
+    /// An upper estimate of the memory an episode of the scene holds, bytes: the grid's
+    /// per-cell arrays and layer columns (one layer per stratum, and as many again for
+    /// deposits and cuts), erosion's buffers and the particles at their limit.
+    pub fn state_bytes_estimate(&self) -> f64 {
+        let g = &self.grid;
+        let cells = (g.length_m / g.cell_size_m).round() * (g.width_m / g.cell_size_m).round();
+        let layers = 2.0 * self.soil.layers.len() as f64;
+        let per_cell =
+            BYTES_PER_CELL + BYTES_PER_LAYER * layers + if self.erosion.is_some() { 24.0 } else { 0.0 };
+        let particles = self.particles.as_ref().map_or(0.0, |p| p.max_particles as f64 * BYTES_PER_PARTICLE);
+        cells * per_cell + particles
     }
 
     /// Number of cells `(nx, ny)`.

@@ -143,8 +143,9 @@ impl TerrainSpec {
     /// was expected and what arrived.
     pub fn validate(&self) -> Result<(), String> {
         check("terrain.base_height_m", self.base_height_m, true, "a finite height")?;
-        check("terrain.slope_x", self.slope_x, true, "a finite slope")?;
-        check("terrain.slope_y", self.slope_y, true, "a finite slope")?;
+        // Steeper than 10 m/m is a cliff, not ground a machine drives on.
+        check("terrain.slope_x", self.slope_x, self.slope_x.abs() <= 10.0, "a slope in [-10, 10]")?;
+        check("terrain.slope_y", self.slope_y, self.slope_y.abs() <= 10.0, "a slope in [-10, 10]")?;
         if let Some(n) = &self.noise {
             check("terrain.noise.amplitude_m", n.amplitude_m, n.amplitude_m >= 0.0, "an amplitude >= 0 m")?;
             check("terrain.noise.wavelength_m", n.wavelength_m, n.wavelength_m > 0.0, "a wavelength > 0 m")?;

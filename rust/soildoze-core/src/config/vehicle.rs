@@ -100,11 +100,7 @@ impl CtlConfig {
     pub fn load(name_or_path: &str) -> SimResult<Self> {
         let (text, source) = match assets::get(&format!("vehicles/{name_or_path}.toml")) {
             Some(t) => (t.to_owned(), format!("envs/vehicles/{name_or_path}.toml")),
-            None => (
-                std::fs::read_to_string(name_or_path)
-                    .map_err(|e| SimError::Io { path: name_or_path.to_owned(), message: e.to_string() })?,
-                name_or_path.to_owned(),
-            ),
+            None => (assets::read_file(name_or_path)?, name_or_path.to_owned()),
         };
         let cfg: CtlConfig = toml::from_str(&text).map_err(|e| SimError::Scene {
             source_name: source.clone(),

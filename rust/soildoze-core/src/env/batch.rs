@@ -10,6 +10,12 @@ use crate::env::task::GradingTask;
 use crate::error::{SimError, SimResult};
 use crate::info::Info;
 
+/// Most episodes in a batch.
+pub const MAX_ENVS: usize = 4096;
+/// Most worker threads: far above any machine's cores, low enough that a typo does not
+/// spend minutes starting threads.
+pub const MAX_THREADS: usize = 256;
+
 /// N grading episodes of one scene.
 pub struct TaskBatch {
     scene: Scene,
@@ -36,11 +42,11 @@ impl TaskBatch {
         threads: usize,
         base_dir: Option<std::path::PathBuf>,
     ) -> SimResult<Self> {
-        if n == 0 {
-            return Err(SimError::invalid("num_envs", "at least 1", "0"));
+        if !(1..=MAX_ENVS).contains(&n) {
+            return Err(SimError::invalid("num_envs", &format!("1 to {MAX_ENVS}"), n));
         }
-        if threads == 0 {
-            return Err(SimError::invalid("num_threads", "at least 1", "0"));
+        if !(1..=MAX_THREADS).contains(&threads) {
+            return Err(SimError::invalid("num_threads", &format!("1 to {MAX_THREADS}"), threads));
         }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

@@ -8,6 +8,10 @@ use crate::soil::fee::{moving_tool_friction, FeeInput};
 use crate::tool::blade::BladePose;
 use crate::world::{Ledger, SoilWorld};
 
+/// Most physics steps of one rig call: over an hour at 1/60 s; each step records about 70
+/// values, so the series stay under 150 MB.
+pub const MAX_STEPS: usize = 250_000;
+
 /// Distances ahead of the cutting edge at which the series sample the terrain, m: 0 to
 /// 2 m (the seed's `d_cutoff`) every 0.1 m.
 pub const AHEAD_OFFSETS: [f64; 21] =
@@ -171,7 +175,14 @@ impl BladeRig {
             None => self.world.scene.blade.angle_deg.to_radians(),
         };
         let dt = self.world.scene.dt_s;
-        let steps = (cmd.duration / dt).round().max(1.0) as usize;
+        let steps = (cmd.duration / dt).round().max(1.0);
+        check(
+            "duration",
+            steps <= MAX_STEPS as f64,
+            &format!("at most {MAX_STEPS} steps of the scene's dt_s = {dt} s ({} s)", MAX_STEPS as f64 * dt),
+            cmd.duration,
+        )?;
+        let steps = steps as usize;
         let [x0, y0, ground] = self.start();
         let z = ground - cmd.depth;
         self.world.reset_blade();
@@ -194,8 +205,8 @@ impl BladeRig {
     /// own (finite differences). Returns the series and the ledger before and after.
     pub fn run_profile(&mut self, p: &RigProfile) -> SimResult<(RigSeries, Ledger, Ledger)> {
         let n = p.depth.len();
-        if n == 0 || n > 3_600_000 {
-            return Err(SimError::invalid("depth", "1 to 3,600,000 per-step commands", n as f64));
+        if n == 0 || n > MAX_STEPS {
+            return Err(SimError::invalid("depth", &format!("1 to {MAX_STEPS} per-step commands"), n as f64));
         }
         for (name, len) in [("speed", p.speed.len()), ("blade_angle", p.blade_angle.len())] {
             if len != n {

@@ -162,8 +162,7 @@ impl SoilMaterial {
 
     /// Reads a material from a TOML file.
     pub fn from_file(path: &str) -> SimResult<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SimError::Io { path: path.to_owned(), message: e.to_string() })?;
+        let text = assets::read_file(path)?;
         Self::from_toml(&text, path)
     }
 
@@ -235,11 +234,12 @@ impl SoilMaterial {
                 format!("expected tan(phi) > 0 in every row (0 < phi < 90 deg), got values in [{lo}, {hi}]"),
             ));
         }
-        let (lo, _) = s.cohesion_table_pa.y_range();
-        if lo < 0.0 {
+        // 10 MPa is soft rock: beyond it the FEE's terms lose meaning and precision.
+        let (lo, hi) = s.cohesion_table_pa.y_range();
+        if !(lo >= 0.0 && hi <= 1e7) {
             return Err(err(
                 "strength.cohesion_table_pa",
-                format!("expected cohesion >= 0 Pa in every row, got {lo}"),
+                format!("expected cohesion in [0, 1e7] Pa in every row, got values in [{lo}, {hi}]"),
             ));
         }
         check(
@@ -280,9 +280,12 @@ impl SoilMaterial {
                 format!("expected a pressure > 0 Pa (inf for no cap), got {}", f.max_pressure_pa),
             ));
         }
-        let (lo, _) = f.force_scale_table.y_range();
-        if lo < 0.0 {
-            return Err(err("fee.force_scale_table", format!("expected scales >= 0 in every row, got {lo}")));
+        let (lo, hi) = f.force_scale_table.y_range();
+        if !(lo >= 0.0 && hi <= 100.0) {
+            return Err(err(
+                "fee.force_scale_table",
+                format!("expected scales in [0, 100] in every row, got values in [{lo}, {hi}]"),
+            ));
         }
         check(
             "fee.force_filter",
@@ -356,8 +359,9 @@ impl SoilMaterial {
         check(
             "erosion.angle_of_repose_deg",
             e.angle_of_repose_deg,
-            e.angle_of_repose_deg > 0.0 && e.angle_of_repose_deg < 90.0,
-            "an angle in (0, 90) degrees",
+            // Below 5 deg loose soil would run flat over any grid: erosion could not settle.
+            e.angle_of_repose_deg >= 5.0 && e.angle_of_repose_deg < 90.0,
+            "an angle in [5, 90) degrees",
         )?;
         Ok(())
     }

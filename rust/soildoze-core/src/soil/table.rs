@@ -3,6 +3,9 @@
 
 use serde::Deserialize;
 
+/// Most rows in a table: material tables hold a handful, and every evaluation scans them.
+pub const MAX_ROWS: usize = 256;
+
 /// A piecewise-linear function given by points `(x, y)` with strictly increasing `x`.
 /// Outside `[x_first, x_last]` it is constant (clamped at its ends).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -17,6 +20,9 @@ impl PiecewiseLinear {
     pub fn new(points: &[[f64; 2]]) -> Result<Self, String> {
         if points.is_empty() {
             return Err("expected at least one [x, y] row, got an empty table".into());
+        }
+        if points.len() > MAX_ROWS {
+            return Err(format!("expected at most {MAX_ROWS} rows, got {}", points.len()));
         }
         for (i, [x, y]) in points.iter().enumerate() {
             if !x.is_finite() || !y.is_finite() {
