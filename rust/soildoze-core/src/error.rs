@@ -6,6 +6,9 @@ use thiserror::Error;
 /// what was expected and what arrived.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum SimError {
+    /// A long call was interrupted by its caller (a signal, in Python `KeyboardInterrupt`).
+    #[error("interrupted")]
+    Interrupted,
     /// A soil-material file failed to parse or validate.
     #[error("{source_name}: {field}: {message}")]
     Material {

@@ -85,6 +85,8 @@ pub fn to_py(py: Python<'_>, err: SimError) -> PyErr {
         Err(e) => return e,
     };
     let ty = match &err {
+        // A core call stopped by its caller without a Python signal pending.
+        SimError::Interrupted => return pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted"),
         SimError::Material { .. } => &types.material,
         SimError::InvalidArgument { .. } => &types.invalid_argument,
         SimError::Scene { .. } | SimError::NotFound { .. } => &types.scene,

@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand, RigProfile, RigSeries, AHEAD_OFFSETS};
 use soildoze_core::soil::fee::{moving_tool_friction, FeeInput};
-use soildoze_core::SimError;
+use soildoze_core::{SimError, SimResult};
 
 use crate::errors;
 
@@ -82,6 +82,29 @@ pub fn table_to_dict<'py>(py: Python<'py>, table: &toml::Table) -> PyResult<Boun
 pub fn scene_dict<'py>(py: Python<'py>, scene: &Scene) -> PyResult<Bound<'py, PyDict>> {
     let table = scene.to_table().map_err(|e| errors::to_py(py, e))?;
     table_to_dict(py, &table)
+}
+
+/// Runs a long core call with the GIL released, letting Python's signal handlers run every
+/// few thousand steps: Ctrl-C stops it with the `KeyboardInterrupt` Python raised.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce(&mut dyn FnMut() -> bool) -> SimResult<T> + Send,
+) -> PyResult<T> {
+    let mut pending: Option<PyErr> = None;
+    let result = py.detach(|| {
+        let mut stop = || match Python::attach(|py| py.check_signals()) {
+            Ok(()) => false,
+            Err(e) => {
+                pending = Some(e);
+                true
+            }
+        };
+        f(&mut stop)
+    });
+    match (result, pending) {
+        (_, Some(e)) => Err(e),
+        (r, None) => r.map_err(|e| errors::to_py(py, e)),
+    }
 }
 
 /// The seed's simplified blade environment: a kinematic blade, commanded by depth,
@@ -189,13 +212,7 @@ impl PyBladeRig {
     ) -> PyResult<Bound<'py, PyDict>> {
         let cmd = RigCommand { depth, speed, duration, blade_angle };
         let rig = &mut self.rig;
-        let result = py.detach(|| {
-            if reset {
-                rig.reset()?;
-            }
-            rig.run(&cmd)
-        });
-        let (s, before, after) = result.map_err(|e| errors::to_py(py, e))?;
+        let (s, before, after) = interruptible(py, |stop| rig.run_with(&cmd, reset, stop))?;
         series_dict(py, s, before.total(), after.total(), after.spilled)
     }
 
@@ -218,13 +235,7 @@ impl PyBladeRig {
             blade_angle: blade_angle.as_array().to_vec(),
         };
         let rig = &mut self.rig;
-        let result = py.detach(|| {
-            if reset {
-                rig.reset()?;
-            }
-            rig.run_profile(&profile)
-        });
-        let (s, before, after) = result.map_err(|e| errors::to_py(py, e))?;
+        let (s, before, after) = interruptible(py, |stop| rig.run_profile_with(&profile, reset, stop))?;
         series_dict(py, s, before.total(), after.total(), after.spilled)
     }
 

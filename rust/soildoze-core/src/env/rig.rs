@@ -8,6 +8,9 @@ use crate::soil::fee::{moving_tool_friction, FeeInput};
 use crate::tool::blade::BladePose;
 use crate::world::{Ledger, SoilWorld};
 
+/// How often a long rig run asks whether it should stop, steps: a few ms of work at most.
+pub const INTERRUPT_CHECK_STEPS: usize = 256;
+
 /// Most physics steps of one rig call: over an hour at 1/60 s; each step records about 70
 /// values, so the series stay under 150 MB.
 pub const MAX_STEPS: usize = 250_000;
@@ -137,10 +140,8 @@ impl BladeRig {
         [x, y, self.world.grid.sample(x + ahead, y)]
     }
 
-    /// Runs one constant-depth, constant-speed cut from the start, then lifts the blade
-    /// (its pile is left on the ground). Returns the series and the ledger before and
-    /// after.
-    pub fn run(&mut self, cmd: &RigCommand) -> SimResult<(RigSeries, Ledger, Ledger)> {
+    /// The command's face angle and step count, or the error naming its bad argument.
+    fn check(&self, cmd: &RigCommand) -> SimResult<(f64, usize)> {
         let check = |name: &str, ok: bool, expected: &str, got: f64| {
             if ok {
                 Ok(())
@@ -183,6 +184,31 @@ impl BladeRig {
             cmd.duration,
         )?;
         let steps = steps as usize;
+        Ok((angle, steps))
+    }
+
+    /// Runs one constant-depth, constant-speed cut from the start, then lifts the blade
+    /// (its pile is left on the ground). Returns the series and the ledger before and
+    /// after.
+    pub fn run(&mut self, cmd: &RigCommand) -> SimResult<(RigSeries, Ledger, Ledger)> {
+        self.run_with(cmd, false, &mut || false)
+    }
+
+    /// [`Self::run`], with the terrain regenerated first when `reset` (only once the
+    /// command is known to be valid, so a refused command changes nothing), and
+    /// `interrupted` asked every [`INTERRUPT_CHECK_STEPS`] steps: when it answers true the
+    /// run stops with [`SimError::Interrupted`].
+    pub fn run_with(
+        &mut self,
+        cmd: &RigCommand,
+        reset: bool,
+        interrupted: &mut dyn FnMut() -> bool,
+    ) -> SimResult<(RigSeries, Ledger, Ledger)> {
+        let (angle, steps) = self.check(cmd)?;
+        if reset {
+            self.reset()?;
+        }
+        let dt = self.world.scene.dt_s;
         let [x0, y0, ground] = self.start();
         let z = ground - cmd.depth;
         self.world.reset_blade();
@@ -190,6 +216,9 @@ impl BladeRig {
         let mut s = RigSeries::default();
         let mut pose = BladePose { edge: [x0, y0, z], yaw: 0.0, angle };
         for i in 0..steps {
+            if i % INTERRUPT_CHECK_STEPS == INTERRUPT_CHECK_STEPS - 1 && interrupted() {
+                return Err(SimError::Interrupted);
+            }
             let t = (i + 1) as f64 * dt;
             pose.edge[0] = x0 + cmd.speed * t;
             self.step_and_record(&mut s, t, pose, [cmd.speed, 0.0, 0.0]);
@@ -204,6 +233,16 @@ impl BladeRig {
     /// height follows the ground ahead of it; the velocity passed to the soil is the pose's
     /// own (finite differences). Returns the series and the ledger before and after.
     pub fn run_profile(&mut self, p: &RigProfile) -> SimResult<(RigSeries, Ledger, Ledger)> {
+        self.run_profile_with(p, false, &mut || false)
+    }
+
+    /// [`Self::run_profile`] with `reset` and `interrupted` as in [`Self::run_with`].
+    pub fn run_profile_with(
+        &mut self,
+        p: &RigProfile,
+        reset: bool,
+        interrupted: &mut dyn FnMut() -> bool,
+    ) -> SimResult<(RigSeries, Ledger, Ledger)> {
         let n = p.depth.len();
         if n == 0 || n > MAX_STEPS {
             return Err(SimError::invalid("depth", &format!("1 to {MAX_STEPS} per-step commands"), n as f64));
@@ -238,6 +277,9 @@ impl BladeRig {
                 ));
             }
         }
+        if reset {
+            self.reset()?;
+        }
         let dt = self.world.scene.dt_s;
         let [x0, y0, ground] = self.start();
         let ahead = self.world.blade.sampling.profile.start;
@@ -246,6 +288,9 @@ impl BladeRig {
         let mut s = RigSeries::default();
         let mut pose = BladePose { edge: [x0, y0, ground - p.depth[0]], yaw: 0.0, angle: p.blade_angle[0] };
         for i in 0..n {
+            if i % INTERRUPT_CHECK_STEPS == INTERRUPT_CHECK_STEPS - 1 && interrupted() {
+                return Err(SimError::Interrupted);
+            }
             let t = (i + 1) as f64 * dt;
             let prev = pose.edge;
             pose.edge[0] += p.speed[i] * dt;
