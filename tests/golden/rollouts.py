@@ -2,7 +2,7 @@
 
 ``python tests/golden/rollouts.py`` rewrites ``rollouts.json`` from the installed package;
 do that only when a change is meant to move the physics (and say so in CHANGELOG.md).
-``tests/test_golden.py`` recomputes every hash and compares.
+``tests/env/test_golden.py`` recomputes every hash and compares.
 
 A hash covers the observations, rewards, terminations and the info values of the keys
 recorded with it (keys added later do not move it), as their exact float64/float32 bytes.

@@ -7,7 +7,7 @@ import sys
 
 import soildoze
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_package_is_imported_from_site_packages_not_the_checkout():
@@ -39,6 +39,6 @@ def test_typing_files_ship():
 
 
 def test_demo_runs():
-    out = subprocess.run([sys.executable, "-m", "soildoze.demo"], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run([sys.executable, "-m", "soildoze.research.demo"], capture_output=True,
+                         text=True, check=True).stdout
     assert "Rankine" in out and "Sand" in out

@@ -1,4 +1,4 @@
-"""soildoze.dataset: schema, finite values, determinism, resume and clear errors."""
+"""soildoze.research.dataset: schema, finite values, determinism, resume and clear errors."""
 
 import errno
 import json
@@ -10,7 +10,7 @@ import pytest
 pq = pytest.importorskip("pyarrow.parquet")
 
 import soildoze  # noqa: E402
-from soildoze import dataset  # noqa: E402
+from soildoze.research import dataset, rig_source, soils  # noqa: E402
 
 EPISODES = 3
 DURATION = 1.0  # s: 60 steps each, a fraction of a second to collect
@@ -70,7 +70,7 @@ def test_truth_is_what_the_simulator_used(tiny):
     manifest, tables = dataset.load(tiny)
     for i, t in enumerate(tables):
         e = manifest["episodes"][str(i)]
-        draw = dataset.SoilDraw(**e["soil_draw"])
+        draw = soils.SoilDraw(**e["soil_draw"])
         mat = soildoze.SoilMaterial.from_toml(draw.material_toml())
         props = mat.properties(draw.relative_density)
         np.testing.assert_allclose(t.column("true_friction_angle").to_numpy(),
@@ -105,17 +105,17 @@ def test_interrupted_run_resumes_and_ends_with_the_same_bytes(tiny, tmp_path):
     (out / "manifest.json").write_text(json.dumps(manifest))
     before = os.stat(out / "episode_00000.parquet").st_mtime_ns
     calls = []
-    real = dataset.BladeRigSource.episode
+    real = rig_source.BladeRigSource.episode
 
     def counting(self, index, rng):
         calls.append(index)
         return real(self, index, rng)
 
-    dataset.BladeRigSource.episode = counting
+    rig_source.BladeRigSource.episode = counting
     try:
         _collect(out)
     finally:
-        dataset.BladeRigSource.episode = real
+        rig_source.BladeRigSource.episode = real
     assert calls == [2]  # finished episodes are skipped
     assert os.stat(out / "episode_00000.parquet").st_mtime_ns == before
     assert not list(out.glob(".*tmp*"))

@@ -1,6 +1,6 @@
 """A soil-property estimator to beat: bounded nonlinear least squares through the FEE.
 
-``python -m soildoze.estimate --data DIR [DIR ...]`` fits, on windows of each dataset's
+``python -m soildoze.research.estimate --data DIR [DIR ...]`` fits, on windows of each dataset's
 held-out episodes, the soil parameters ``phi, c, gamma, delta, c_a`` that make
 :func:`soildoze.fee` reproduce the sensed blade force, and reports the error of each
 parameter and of the predicted force, with the geometry (``alpha``, ``rho``, ``d``, and
@@ -44,10 +44,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
-from soildoze.dataset import DatasetError, load
+from soildoze.research.dataset import load
+from soildoze.research.episode import DatasetError
+from soildoze.research.soils import SOIL_PARAMS, preset_prior
 
 #: Parameters in fit order, their display unit's scale and name, and bounds (SI).
-PARAMS = ("friction_angle", "cohesion", "unit_weight", "tool_friction_angle", "adhesion")
+PARAMS = SOIL_PARAMS
 # Fit variables: the five soil parameters (rad, kPa, kN/m^3, rad, kPa), then two nuisance
 # pressures (kPa) of the seed's move-down and move-up reactions on the submerged face
 # (C4, C5: not soil properties, but a blade pushed into the ground feels them).
@@ -343,7 +345,7 @@ def calibrate_kappa(train: list[Window], width: float) -> float:
 
 def machine_windows(cols: dict[str, NDArray[Any]], frame_skip: int, length: int = 12,
                     skip: int = 3, min_depth: float = 0.02) -> list[Window]:
-    """Windows of a grading episode's columns (``soildoze.dataset.MachineSource``).
+    """Windows of a grading episode's columns (``soildoze.research.dataset.MachineSource``).
 
     Rows are env steps, ``frame_skip`` physics steps apart, so the force filter between
     rows is ``a^frame_skip``. The geometry is the simulator's (``true`` only): the
@@ -426,7 +428,7 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int | None = None,
     The last ``holdout`` share of the episodes (at least one) are held out; the others
     only calibrate ``kappa``. A machine dataset (``soildoze_v0``) is fitted with the true
     geometry only (see :func:`machine_windows`), ``gamma`` held at the presets' prior
-    mean and ``c_a`` at 0, as :mod:`soildoze.soilmap` does.
+    mean and ``c_a`` at 0, as :mod:`soildoze.research.soilmap` does.
 
     Args:
         data: The dataset folder.
@@ -448,8 +450,6 @@ def evaluate(data: str | Path, holdout: float = 0.3, length: int | None = None,
     geometries: tuple[str, ...] = GEOMETRIES
     fixed: dict[str, float] | None = None
     if machine:
-        from soildoze.soilmap import preset_prior  # noqa: PLC0415 (it imports this module)
-
         length = length or 24
         skip = manifest["config"]["frame_skip"]
         all_w = [w for t in tables for w in machine_windows(
@@ -564,8 +564,8 @@ def markdown(reports: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m soildoze.estimate --data DIR [DIR ...] [--json FILE]``."""
-    ap = argparse.ArgumentParser(prog="python -m soildoze.estimate",
+    """Command line: ``python -m soildoze.research.estimate --data DIR [DIR ...] [--json FILE]``."""
+    ap = argparse.ArgumentParser(prog="python -m soildoze.research.estimate",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--data", required=True, nargs="+", help="dataset folders")
     ap.add_argument("--window", type=int, default=None,

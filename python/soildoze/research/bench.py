@@ -1,6 +1,6 @@
 """Throughput of the SoilDoze envs beside Gymnasium's MuJoCo peers, measured in one run.
 
-``python -m soildoze.bench [--seconds S] [--envs N]`` prints, for every registered
+``python -m soildoze.research.bench [--seconds S] [--envs N]`` prints, for every registered
 SoilDoze id and for ``Ant-v5`` and ``HalfCheetah-v5`` (when ``mujoco`` is installed: the
 ``bench`` extra), the steps per second of one env with random actions
 (``gymnasium.utils.performance.benchmark_step``), then the native vector env's

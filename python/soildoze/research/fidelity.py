@@ -1,4 +1,6 @@
-"""Error against run time of the soil model's fidelity knobs: ``python -m soildoze.fidelity``.
+"""Error against run time of the soil model's fidelity knobs.
+
+Run as ``python -m soildoze.research.fidelity``.
 
 For each knob (cell size, physics time step, blade slices, erosion iterations, particle
 radius and substeps), every other value at the scene default, it runs the blade rig and

@@ -1,4 +1,5 @@
-"""soildoze.estimate: the least-squares estimator recovers D_FEE soils from true geometry."""
+"""soildoze.research.estimate: the least-squares estimator recovers D_FEE soils from true
+geometry."""
 
 import math
 
@@ -8,7 +9,7 @@ import pytest
 pytest.importorskip("pyarrow")
 pytest.importorskip("scipy")
 
-from soildoze import dataset, estimate  # noqa: E402
+from soildoze.research import dataset, estimate  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -1,15 +1,15 @@
-"""The accuracy, stability and performance report: ``python -m soildoze.report [--quick]``.
+"""The accuracy, stability and performance report: ``python -m soildoze.research.report [--quick]``.
 
 Writes ``report.md`` and PNG plots into ``--out`` (default ``out/report``):
 
-1. error against run time of the soil model's fidelity knobs (``soildoze.fidelity``: cell
+1. error against run time of the soil model's fidelity knobs (``soildoze.research.fidelity``: cell
    size, dt, blade slices, erosion iterations, particle radius and substeps) and of the
    env's control frame skip (final grade and terrain error of the scripted baseline
    against the finest setting, wall time per simulated second);
 2. a Pareto plot of every knob's error against its cost, the scene defaults marked, and
    one line per knob on why its default was chosen, from the numbers just measured;
 3. how the cost of a step grows with blade width, lane length, grid extent and particle
-   count (``soildoze.scaling``);
+   count (``soildoze.research.scaling``);
 4. stiff and extreme cases of ``SoilDoze-v0`` (soils, time steps, blade faces through the
    FEE singularity, slammed blades): finite, no soil lost, no speed gained;
 5. the cost of each subsystem (erosion, compaction, particles) on and off;
@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
-from soildoze import bench, fidelity, scaling
+from soildoze.research import bench, fidelity, scaling
 
 
 @dataclass
@@ -377,7 +377,7 @@ def main(argv: list[str] | None = None) -> None:
     parts = [
         "# SoilDoze report",
         "",
-        f"`python -m soildoze.report{' --quick' if args.quick else ''}` on {machine()}; "
+        f"`python -m soildoze.research.report{' --quick' if args.quick else ''}` on {machine()}; "
         f"1-minute load average {load0:.1f} at the start.",
         "",
     ]

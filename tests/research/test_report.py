@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from soildoze import report
+from soildoze.research import report
 
 
 def test_quick_report_holds_its_invariants(tmp_path: Path) -> None:

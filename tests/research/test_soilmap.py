@@ -1,4 +1,4 @@
-"""soildoze.soilmap and the machine dataset: Bayesian map updates, a two-soil site mapped
+"""soildoze.research.soilmap and the machine dataset: Bayesian map updates, a two-soil site mapped
 closer to the truth with coverage, and SoilDoze-v0 episodes that round-trip by seed."""
 
 import numpy as np
@@ -7,8 +7,9 @@ import pytest
 pytest.importorskip("pyarrow.parquet")
 pytest.importorskip("scipy")
 
-from soildoze import _core, dataset, soilmap  # noqa: E402
-from soildoze.estimate import calibration  # noqa: E402
+from soildoze import _core  # noqa: E402
+from soildoze.research import dataset, soilmap  # noqa: E402
+from soildoze.research.estimate import calibration  # noqa: E402
 
 
 def _map() -> soilmap.SoilMap:
@@ -164,7 +165,7 @@ def test_unknown_machine_policy_is_a_clear_error(tmp_path):
 
 
 def test_the_estimator_fits_a_soildoze_v0_dataset(tmp_path):
-    from soildoze import estimate
+    from soildoze.research import estimate
 
     dataset.collect("soildoze_v0", 4, tmp_path, seed=0, policy="scripted", duration_s=20.0,
                     progress=False)

@@ -1,4 +1,6 @@
-"""How the cost of a step grows with what it touches: ``python -m soildoze.scaling [--quick]``.
+"""How the cost of a step grows with what it touches.
+
+Run as ``python -m soildoze.research.scaling [--quick]``.
 
 Each case grows one quantity, everything else at the scene's value, and times a step:
 
@@ -31,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 import soildoze
-from soildoze import fidelity
+from soildoze.research import fidelity
 
 #: The point-mass carrier's lane: its blade width is the scene's (the CTL's is its vehicle's).
 ENV_SCENE = "soildoze_blade_v0"

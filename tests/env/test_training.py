@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-TRAINING = Path(__file__).resolve().parents[1] / "training"
+TRAINING = Path(__file__).resolve().parents[2] / "training"
 
 
 def test_train_then_evaluate_a_few_hundred_steps(tmp_path: Path) -> None:

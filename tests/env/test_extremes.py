@@ -4,7 +4,7 @@ Soils from phi 5 to 60 deg, cohesion 0 to 200 kPa, unit weight 12 to 24 kN/m^3 a
 relative density 0 to 1; blade faces through the FEE's singular range; time steps from
 1/240 to 1/20 s; the blade slammed into the ground at full rate, pitched to its stops and
 pushed until the carrier stalls. The cases run through the report's own code
-(``soildoze.report.run_case``), so the report's table and these assertions agree.
+(``soildoze.research.report.run_case``), so the report's table and these assertions agree.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from soildoze.report import Case, extreme_soil, run_case
+from soildoze.research.report import Case, extreme_soil, run_case
 
 
 def check(case: Case) -> None:

@@ -1,9 +1,10 @@
 """A soil-property map: a per-cell Gaussian belief of the soil, updated by each estimate.
 
-``python -m soildoze.soilmap --out DIR`` grades a two-soil site (``envs/soildoze_map.toml``:
-loam on the flats, sand in a bank's core) with the scripted controller, fits the soil of
-every window of the pass with :mod:`soildoze.estimate`, and updates the map cells the
-blade's footprint covered during the window. It writes ``table.md`` (the map's error
+``python -m soildoze.research.soilmap --out DIR`` grades a two-soil site
+(``envs/soildoze_map.toml``: loam on the flats, sand in a bank's core) with the scripted
+controller, fits the soil of every window of the pass with
+:mod:`soildoze.research.estimate`, and updates the map cells the blade's footprint
+covered during the window. It writes ``table.md`` (the map's error
 against the ground truth as the machine covers the site, and the calibration of the
 estimator's uncertainties), ``report.json``, ``layers.npz`` (mean, std and truth layers)
 and ``map.png`` (truth, mean and std of each mapped parameter).
@@ -11,8 +12,9 @@ and ``map.png`` (truth, mean and std of each mapped parameter).
 The belief. Each mapped parameter ``p`` of each cell is an independent Gaussian
 ``N(mu, s^2)`` (independent across parameters and cells: the map keeps no correlation,
 neither between phi and c nor between neighbours). The prior is the same in every cell,
-from the presets' ranges (:func:`preset_prior`). An estimate ``m +- sigma`` of a window
-updates every cell of its footprint by the precision-weighted (Kalman) rule::
+from the presets' ranges (:func:`soildoze.research.soils.preset_prior`). An estimate
+``m +- sigma`` of a window updates every cell of its footprint by the precision-weighted
+(Kalman) rule::
 
     1 / s'^2 = 1 / s^2 + 1 / sigma^2,    mu' = s'^2 (mu / s^2 + m / sigma^2)
 
@@ -35,9 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,62 +47,17 @@ from numpy.typing import NDArray
 
 import soildoze
 from soildoze import _core
-from soildoze.dataset import SOIL_RANGES, MachineSource
-from soildoze.estimate import DISPLAY, PARAMS, calibration, fit_window, machine_windows
+from soildoze.research.estimate import DISPLAY, PARAMS, calibration, fit_window, machine_windows
+from soildoze.research.machine_source import MachineSource
+from soildoze.research.soils import preset_prior
 
-#: The parameters the map holds (names of :data:`soildoze.estimate.PARAMS`).
+#: The parameters the map holds (names of :data:`soildoze.research.estimate.PARAMS`).
 MAP_PARAMS = ("friction_angle", "cohesion")
 #: Parameters held in each fit (see the module docstring): gamma at the prior's mean,
 #: c_a at 0 (held at the prior's 7.5 kPa, it biased phi by -4.9 deg; at 0, -2.4 deg, on
 #: 24 windows of seeds 1-2).
 HELD = ("unit_weight", "adhesion")
 SCENE = "soildoze_map"
-
-
-def preset_prior(presets: list[str] | None = None) -> dict[str, tuple[float, float]]:
-    """A Gaussian prior per parameter from the presets' ranges (mean, std; SI).
-
-    The range of a parameter is what the dataset's soil draw can produce: every preset
-    at relative densities across ``SOIL_RANGES``, friction angles shifted by its shift
-    range, cohesion and adhesion scaled by their scale ranges. The prior is the uniform
-    distribution's mean and standard deviation over that range, ``(lo + hi) / 2`` and
-    ``(hi - lo) / sqrt(12)``.
-
-    Args:
-        presets: Preset names (all of them if None).
-
-    Returns:
-        ``{param: (mean, std)}`` for every name of :data:`soildoze.estimate.PARAMS`.
-    """
-    names = sorted(presets or _core.SoilMaterial.presets())
-    rd = np.linspace(*SOIL_RANGES["relative_density"], 7)
-    vals: dict[str, list[float]] = {p: [] for p in PARAMS}
-    for name in names:
-        m = _core.SoilMaterial.preset(name)
-        for r in rd:
-            props = m.properties(float(r))
-            for p in ("friction_angle", "cohesion", "unit_weight", "adhesion"):
-                vals[p].append(props[p])
-        # The material's own soil-tool friction (``properties`` gives it after the
-        # velocity smoothing, at rest).
-        doc = tomllib.loads(soildoze.asset(f"soils/{name}.toml"))
-        vals["tool_friction_angle"].append(
-            math.radians(doc["strength"]["tool_friction_angle_deg"]))
-    shift = [math.radians(v) for v in SOIL_RANGES["friction_shift_deg"]]
-    bounds = {
-        "friction_angle": (min(vals["friction_angle"]) + shift[0],
-                           max(vals["friction_angle"]) + shift[1]),
-        "cohesion": (min(vals["cohesion"]) * SOIL_RANGES["cohesion_scale"][0],
-                     max(vals["cohesion"]) * SOIL_RANGES["cohesion_scale"][1]),
-        "unit_weight": (min(vals["unit_weight"]), max(vals["unit_weight"])),
-        "tool_friction_angle": (min(vals["tool_friction_angle"])
-                                * SOIL_RANGES["tool_friction_scale"][0],
-                                max(vals["tool_friction_angle"])
-                                * SOIL_RANGES["tool_friction_scale"][1]),
-        "adhesion": (min(vals["adhesion"]) * SOIL_RANGES["adhesion_scale"][0],
-                     max(vals["adhesion"]) * SOIL_RANGES["adhesion_scale"][1]),
-    }
-    return {p: (0.5 * (lo + hi), (hi - lo) / math.sqrt(12.0)) for p, (lo, hi) in bounds.items()}
 
 
 @dataclass
@@ -440,8 +395,8 @@ def markdown(r: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m soildoze.soilmap --out DIR [--seed S]``."""
-    ap = argparse.ArgumentParser(prog="python -m soildoze.soilmap",
+    """Command line: ``python -m soildoze.research.soilmap --out DIR [--seed S]``."""
+    ap = argparse.ArgumentParser(prog="python -m soildoze.research.soilmap",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=0)

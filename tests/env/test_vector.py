@@ -95,7 +95,7 @@ def test_reset_some_resets_in_parallel_as_one_by_one_and_refuses_bad_indices() -
 
 
 def test_the_benchmark_splits_the_vector_step() -> None:
-    from soildoze import bench  # noqa: PLC0415
+    from soildoze.research import bench  # noqa: PLC0415
 
     r = bench.vector_split("SoilDozeBlade-v0", num_envs=2, threads=1, seconds=0.2)
     assert set(r) == {"full_us", "rust_us", "reset_ms", "episode_steps"}

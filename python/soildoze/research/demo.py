@@ -1,4 +1,4 @@
-"""A short demonstration of the soil model: ``python -m soildoze.demo``.
+"""A short demonstration of the soil model: ``python -m soildoze.research.demo``.
 
 Prints, for each soil preset at its default relative density, the derived soil properties
 and the FEE cutting force of a 2 m blade at three depths, beside the Rankine passive
