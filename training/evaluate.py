@@ -22,11 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
+from soildoze.observation import proprio_index
 
 Policy = Callable[[NDArray[np.float32]], NDArray[np.float32]]
-# The observation ends in 10 proprioceptive entries whatever the map's size; the second is
-# the cutting edge's height above the target grade.
-EDGE_ABOVE_TARGET = -9
+# The cutting edge's height above the target grade, indexed from the observation's end.
+EDGE_ABOVE_TARGET = proprio_index("edge_above_target_m")
 
 
 def load_policy(spec: str, env: gym.Env, seed: int) -> Policy:

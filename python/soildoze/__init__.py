@@ -37,6 +37,7 @@ from soildoze._core import (
 from soildoze.baseline import grade_controller
 from soildoze.env import SoilDozeEnv
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
+from soildoze.observation import PROPRIO_NAMES, proprio_index
 from soildoze.vector import SoilDozeVectorEnv
 
 #: Registered env ids and their scenes. The TimeLimit is twice the steps the lane takes
@@ -60,6 +61,7 @@ for _id, _scene in ENV_IDS.items():
 __all__ = [
     "ENV_IDS",
     "FEE_OUTPUT_KEYS",
+    "PROPRIO_NAMES",
     "BladeRig",
     "InvalidAction",
     "InvalidArgument",
@@ -76,5 +78,6 @@ __all__ = [
     "asset_paths",
     "fee",
     "grade_controller",
+    "proprio_index",
     "scenes",
 ]

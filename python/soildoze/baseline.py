@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-#: Index of the proprioception block in the observation (after the 16 x 8 height map).
-PROPRIO = 128
+from soildoze.observation import proprio_index
+
+# Indices from the observation's end: right for any height-map size.
+_ABOVE_TARGET = proprio_index("edge_above_target_m")
+_PITCH = proprio_index("pitch_rad")
+_SPEED = proprio_index("speed_ratio")
+_RESISTANCE = proprio_index("resistance_ratio")
 
 
 def grade_controller(
@@ -24,7 +29,7 @@ def grade_controller(
     when the soil's resistance passes ``stall_ratio`` of the drawbar pull or the machine
     slows below ``slow_fraction`` of its commanded speed (full rate 0.15 and 0.3 beyond),
     as an operator lifts out of a cut the machine cannot push. It works on a single
-    observation or a batch (``(..., 138)``).
+    observation or a batch (``(..., obs_len)``).
 
     Args:
         obs: SoilDoze-v0 observation(s).
@@ -37,10 +42,10 @@ def grade_controller(
         The action(s), ``(..., 2)`` float32 in [-1, 1].
     """
     o = np.asarray(obs, dtype=np.float64)
-    lift = -o[..., PROPRIO + 1] / gain_m
-    pitch = -o[..., PROPRIO + 2] / pitch_gain_rad
+    lift = -o[..., _ABOVE_TARGET] / gain_m
+    pitch = -o[..., _PITCH] / pitch_gain_rad
     guard = np.maximum(
-        (o[..., PROPRIO + 6] - stall_ratio) / 0.15, (slow_fraction - o[..., PROPRIO + 5]) / 0.3
+        (o[..., _RESISTANCE] - stall_ratio) / 0.15, (slow_fraction - o[..., _SPEED]) / 0.3
     )
     lift = np.where(guard > 0.0, np.maximum(lift, guard), lift)
     return np.clip(np.stack([lift, pitch], axis=-1), -1.0, 1.0).astype(np.float32)
