@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import soildoze
+from soildoze.observation import proprio_index
 from soildoze.research.episode import DatasetError, Episode
 from soildoze.research.soils import draw_soil
 
@@ -91,6 +92,89 @@ def load_sb3_policy(path: str) -> MachinePolicy:
     raise DatasetError(f"policy: {path} is neither a PPO nor a SAC model")
 
 
+# Proprioception read from the observation's end (soildoze.observation).
+_ABOVE_GROUND = proprio_index("edge_above_ground_m")
+_ABOVE_TARGET = proprio_index("edge_above_target_m")
+_PITCH = proprio_index("pitch_rad")
+_LIFT_RATE = proprio_index("lift_rate_m_s")
+_PITCH_RATE = proprio_index("pitch_rate_rad_s")
+
+#: The keys that switch a subsystem's table on or off by a bool, as the core's overrides do.
+_SWITCHES = ("erosion", "compaction", "particles", "vehicle")
+
+
+def _scene_text(scene: str) -> str:
+    """The TOML text of a scene given by name (in ``envs/``) or path."""
+    p = Path(scene)
+    if p.suffix == ".toml" and p.exists():
+        return p.read_text()
+    return soildoze.asset(f"{scene}.toml")
+
+
+def _leaf_paths(table: dict[str, Any], key: str, prefix: tuple[str, ...] = ()
+                ) -> list[tuple[str, ...]]:
+    """The paths of every value named ``key`` in ``table`` (tables only if switchable)."""
+    found = []
+    for k, v in table.items():
+        if k == key and (k in _SWITCHES or not isinstance(v, dict)):
+            found.append((*prefix, k))
+        elif isinstance(v, dict):
+            found += _leaf_paths(v, key, (*prefix, k))
+    return found
+
+
+def _apply_override(doc: dict[str, Any], key: str, value: float | int | bool | str) -> None:
+    """Sets one override (a key or dotted path) in a scene's dict as the core does."""
+    paths = [tuple(key.split("."))] if "." in key else _leaf_paths(doc, key) or [(key,)]
+    *parents, last = paths[0]
+    node = doc
+    for part in parents:
+        node = node.setdefault(part, {})
+    old = node.get(last)
+    if last in _SWITCHES and isinstance(value, bool):
+        if not value:
+            node.pop(last, None)
+        elif last not in node:
+            node[last] = {}
+    elif isinstance(old, list) and isinstance(value, str):
+        node[last] = [s.strip() for s in value.split(",") if s.strip()]
+    elif isinstance(old, float) and isinstance(value, int):
+        node[last] = float(value)
+    else:
+        node[last] = value
+
+
+def resolved_scene(probe: soildoze.Sim, scene: str,
+                   overrides: dict[str, float | int | bool | str]) -> dict[str, Any]:
+    """The scene as ``probe`` runs it, after the overrides, nested as its TOML.
+
+    Args:
+        probe: A ``Sim`` built from ``scene`` and ``overrides``.
+        scene: The scene's name or path.
+        overrides: The overrides ``probe`` was built with.
+
+    Returns:
+        The core's own resolved scene (``Sim.scene_config``) where the core exports it;
+        from a core built before that, the scene's TOML with the overrides applied here
+        (the core has already validated them in building ``probe``).
+    """
+    config = getattr(probe, "scene_config", None)
+    if config is not None:
+        return dict(config)
+    doc = tomllib.loads(_scene_text(scene))
+    for key, value in overrides.items():
+        _apply_override(doc, key, value)
+    return doc
+
+
+def vehicle_blade(model: str) -> dict[str, Any]:
+    """The ``[blade]`` table of a vehicle: an embedded one (``ctl``) or a vehicle file."""
+    embedded = f"vehicles/{model}.toml"
+    text = soildoze.asset(embedded) if embedded in soildoze.asset_paths() \
+        else Path(model).read_text()
+    return tomllib.loads(text)["blade"]
+
+
 #: Scalar truth columns of a machine step (column: key of ``sim_slice_soil``): the FEE's
 #: inputs of the soil cut, averaged over the slices in contact (NaN when none is).
 _SLICE_MEANS = {"friction_angle": "friction_angle", "cohesion": "cohesion",
@@ -113,13 +197,15 @@ class MachineSource:
 
     Sensed columns: ``t``, ``x``, ``y``, ``z`` (cutting edge centre, m), ``vx``, ``vz``
     (its velocity over the env step, m/s), ``pitch`` (rad), ``angle`` (face from the
-    horizontal, rad: the scene's blade angle minus the pitch), ``lift_rate`` (m/s),
+    horizontal, rad, as the core poses the blade: the blade's angle at zero pitch plus the
+    pitch, less the loader's arm lift and chassis pitch), ``lift_rate`` (m/s),
     ``pitch_rate`` (rad/s), ``speed`` (m/s), ``cmd_lift``, ``cmd_pitch`` (the action),
     ``fx``, ``fy``, ``fz`` (tool on soil, world, N), ``edge_above_ground``,
     ``edge_above_target`` (m), ``height_map`` (the observation's map, row-major
     ``map_shape``, m above the target; offsets ``map_offsets_m`` ahead of the edge and
-    ``map_across_m`` across). Not sensed here: actuator forces and track slip (the
-    ``Sim`` API does not report them).
+    ``map_across_m`` across); the loader's ``track_slip_left``, ``track_slip_right``,
+    ``track_load`` (N), ``chassis_pitch`` and ``arm_lift`` (rad), NaN on the point-mass
+    carrier. Not sensed here: actuator forces (the ``Sim`` API does not report them).
 
     Truth columns: ``true_<key>`` for the FEE's inputs of the soil cut (``friction_angle``,
     ``cohesion``, ``unit_weight``, ``delta`` and ``adhesion`` after the velocity
@@ -160,10 +246,14 @@ class MachineSource:
         self._frame_skip = probe.frame_skip
         self._steps = max(1, round(duration_s / self._dt))
         self._map_shape = probe.map_shape
-        doc = tomllib.loads(_scene_text(scene))
+        self._doc = resolved_scene(probe, scene, self._overrides)
+        doc = self._doc
         task = doc.get("task", {})
-        self._angle = math.radians(doc["blade"]["angle_deg"])
-        self._width = float(doc["blade"]["width_m"])
+        # A machine's blade has the machine's geometry (the scene's [blade] sets only the
+        # slicing), as the core builds it.
+        blade = vehicle_blade(doc["vehicle"]["model"]) if "vehicle" in doc else doc["blade"]
+        self._angle = math.radians(blade["angle_deg"])
+        self._width = float(blade["width_m"])
         ahead, across = self._map_shape
         self._offsets = [-task.get("map_behind_m", 0.5) + i * task.get("map_spacing_m", 0.25)
                          for i in range(ahead)]
@@ -185,8 +275,8 @@ class MachineSource:
         }
 
     def scene_doc(self) -> dict[str, Any]:
-        """The scene's TOML as a dict (before overrides)."""
-        return tomllib.loads(_scene_text(self._scene))
+        """The scene as the env runs it (after the overrides), nested as its TOML."""
+        return self._doc
 
     def make_env(self, soil: str | None) -> soildoze.SoilDozeEnv:
         """The episode's env (``soil`` a preset or material file, None for the scene's)."""
@@ -223,17 +313,23 @@ class MachineSource:
             action = np.asarray(policy(obs), dtype=np.float32).reshape(2)
             obs, _, terminated, truncated, info = env.step(action)
             edge = np.asarray(info["edge_m"], dtype=np.float64)
-            proprio = obs[n_map:].astype(np.float64)
+            sensed = obs.astype(np.float64)
             put("t", (i + 1) * self._dt)
             for k, v in zip(("x", "y", "z"), edge, strict=True):
                 put(k, v)
             put("vx", (edge[0] - prev[0]) / self._dt)
             put("vz", (edge[2] - prev[2]) / self._dt)
             prev = edge
-            put("pitch", proprio[2])
-            put("angle", self._angle - proprio[2])
-            put("lift_rate", proprio[3])
-            put("pitch_rate", proprio[4])
+            pitch = sensed[_PITCH]
+            put("pitch", pitch)
+            # The face's angle as the core poses the blade (BladePose.angle): pitching
+            # tips the face back; the loader's pitch is relative to its arms, which turn
+            # the blade forward as they lift, as does the chassis pitching nose up.
+            turn = float(info.get("arm_lift_rad", 0.0))
+            turn += float(info.get("chassis_yaw_pitch_roll_rad", [0.0, 0.0])[1])
+            put("angle", self._angle + pitch - turn)
+            put("lift_rate", sensed[_LIFT_RATE])
+            put("pitch_rate", sensed[_PITCH_RATE])
             put("speed", info["speed_m_s"])
             put("cmd_lift", float(action[0]))
             put("cmd_pitch", float(action[1]))
@@ -248,8 +344,8 @@ class MachineSource:
             put("track_load", float(np.sum(info.get("track_load_n", [math.nan]))))
             put("chassis_pitch", float(info.get("chassis_yaw_pitch_roll_rad", [0, math.nan])[1]))
             put("arm_lift", float(info.get("arm_lift_rad", math.nan)))
-            put("edge_above_ground", proprio[0])
-            put("edge_above_target", proprio[1])
+            put("edge_above_ground", sensed[_ABOVE_GROUND])
+            put("edge_above_target", sensed[_ABOVE_TARGET])
             put("height_map", obs[:n_map].astype(np.float64))
             sl = sim_slice_soil(env.sim)
             cut = sl["depth"] > 0.0
@@ -296,7 +392,8 @@ class MachineSource:
                 soil = str(path)
             env = self.make_env(soil)
             run = self.run(env, policy, terrain_seed)
-            materials = _strata(self._scene) if soil is None else []
+            materials = [layer["material"] for layer in self._doc["soil"]["layers"]] \
+                if soil is None else []
         n = len(run["t"])
         cols: dict[str, NDArray[Any]] = {
             "episode": np.full(n, index, dtype=np.int32),
@@ -306,16 +403,3 @@ class MachineSource:
         meta = {"soil_draw": draw.as_dict() if draw else None, "terrain_seed": terrain_seed,
                 "scene_strata": materials}
         return Episode(cols, meta)
-
-
-def _scene_text(scene: str) -> str:
-    """The TOML text of a scene given by name (in ``envs/``) or path."""
-    p = Path(scene)
-    if p.suffix == ".toml" and p.exists():
-        return p.read_text()
-    return soildoze.asset(f"{scene}.toml")
-
-
-def _strata(scene: str) -> list[str]:
-    """The materials of a scene's strata, top down."""
-    return [layer["material"] for layer in tomllib.loads(_scene_text(scene))["soil"]["layers"]]
