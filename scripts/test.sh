@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up the environment and runs every test: Rust (format, lints, unit and property
-# tests) and Python (ruff, pytest against the installed wheel). Exits non-zero on any
-# failure.
+# tests) and Python (ruff, mypy's stubtest of the native module's stub, pytest against the
+# installed wheel). Exits non-zero on any failure.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -14,6 +14,10 @@ echo "== cargo test"
 cargo test --quiet
 echo "== ruff"
 .venv/bin/ruff check python tests training
+echo "== stubtest"
+# The hand-written stub against the installed native module: every name, signature and
+# class flag of _core.pyi must match what the binding exports.
+.venv/bin/python -m mypy.stubtest soildoze._core
 echo "== pytest"
 set +e
 # -p no:cacheprovider: nothing written into the checkout; tests import the installed package.

@@ -1,10 +1,29 @@
 """Type stubs of the native module ``soildoze._core`` (built from rust/soildoze-py)."""
 
 from os import PathLike
-from typing import Any
+from typing import Any, Self, final
 
 import numpy as np
 from numpy.typing import NDArray
+
+__all__ = [
+    "SoilDozeError",
+    "SceneError",
+    "MaterialError",
+    "InvalidArgument",
+    "InvalidAction",
+    "fee_batch",
+    "asset",
+    "asset_paths",
+    "SoilMaterial",
+    "BladeRig",
+    "Sim",
+    "SimBatch",
+    "scenes",
+    "sim_slice_soil",
+    "sim_soil_at",
+    "__version__",
+]
 
 __version__: str
 
@@ -39,6 +58,7 @@ def fee_batch(
 def asset(path: str) -> str: ...
 def asset_paths() -> list[str]: ...
 
+@final
 class SoilMaterial:
     """A soil material: a preset or a TOML file, validated."""
 
@@ -66,16 +86,17 @@ class SoilMaterial:
 
 def scenes() -> list[str]: ...
 
+@final
 class BladeRig:
     """The seed's simplified blade environment: a kinematic blade cutting a scene's soil."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str | PathLike[str] | None = None,
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
+    ) -> Self: ...
     def run(
         self,
         *,
@@ -119,16 +140,17 @@ class BladeRig:
     def property_maps(self) -> dict[str, NDArray[Any]]: ...
     def fee_inputs(self, depth: float, speed: float | None = None) -> dict[str, float]: ...
 
+@final
 class Sim:
     """One grading episode over a scene (``soildoze_core::task``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str = "soildoze_v0",
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
+    ) -> Self: ...
     def reset(self, seed: int) -> tuple[NDArray[np.float32], dict[str, Any]]: ...
     def step(
         self, action: list[float]
@@ -159,18 +181,19 @@ def sim_slice_soil(sim: Sim) -> dict[str, Any]:
 def sim_soil_at(sim: Sim, z: NDArray[np.float64]) -> dict[str, Any]:
     """Per grid cell: the soil of the layer at elevation ``z[iy, ix]`` (grid-shaped arrays)."""
 
+@final
 class SimBatch:
     """N grading episodes stepped in parallel by Rust worker threads."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str = "soildoze_v0",
         num_envs: int = 1,
         num_threads: int = 1,
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
+    ) -> Self: ...
     def reset(self, seeds: list[int]) -> NDArray[np.float32]: ...
     def reset_one(self, index: int, seed: int) -> None: ...
     def reset_some(self, indices: list[int], seeds: list[int]) -> None: ...
