@@ -7,7 +7,8 @@ modules import :mod:`soildoze`; the env package never imports them, so a plain
 - :mod:`~soildoze.research.dataset`: soil-property datasets (blade rig and grading
   machine), written atomically, resumable; with :mod:`~soildoze.research.soils` (the soil
   draws and their prior), :mod:`~soildoze.research.episode`,
-  :mod:`~soildoze.research.rig_source` and :mod:`~soildoze.research.machine_source`;
+  :mod:`~soildoze.research.rig_source`, :mod:`~soildoze.research.machine_source` and
+  :mod:`~soildoze.research.scene` (scenes as the core resolves them);
 - :mod:`~soildoze.research.estimate`: the least-squares soil-property estimator;
 - :mod:`~soildoze.research.soilmap`: a per-cell Gaussian soil map from the estimates;
 - :mod:`~soildoze.research.fidelity`, :mod:`~soildoze.research.scaling`,

@@ -19,7 +19,7 @@ reports:
 The particle knobs (``particles.radius_m``, ``particles.substeps``) are measured in
 ``blade_particles`` instead of ``blade_default``; they and ``erosion.max_iterations`` have
 no ``fee_err`` (``blade_fee`` has neither particles nor erosion). :func:`scene_default`
-reads each knob's default from its scene file.
+reads each knob's default from its scene as the core resolves it.
 
 It prints a Markdown table and saves ``fidelity.md`` and a PNG plot of error against cost
 into ``--out`` (default ``out/fidelity``).
@@ -30,13 +30,13 @@ from __future__ import annotations
 import argparse
 import pathlib
 import time
-import tomllib
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 import soildoze
+from soildoze.research.scene import resolved_scene
 
 KNOBS: dict[str, list[Any]] = {
     "cell_size_m": [0.2, 0.1, 0.05, 0.025],
@@ -89,7 +89,7 @@ def scene_of(knob: str) -> str:
 
 
 def scene_default(knob: str, scene: str | None = None) -> Any:
-    """The value a scene file gives ``knob`` (a leaf name or a dotted path).
+    """The value a scene gives ``knob`` (a leaf name or a dotted path), as the core reads it.
 
     Args:
         knob: The knob, as passed to ``soildoze.BladeRig`` or ``gym.make``.
@@ -97,12 +97,12 @@ def scene_default(knob: str, scene: str | None = None) -> Any:
             the knob in.
 
     Returns:
-        The value in the scene's TOML.
+        The scene's value (:func:`soildoze.research.scene.resolved_scene`).
 
     Raises:
         KeyError: The scene does not set the knob.
     """
-    node: Any = tomllib.loads(soildoze.asset(f"{scene or scene_of(knob)}.toml"))
+    node: Any = resolved_scene(scene or scene_of(knob))
     for part in SCENE_PATHS.get(knob, knob).split("."):
         node = node[part]
     return node

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import tempfile
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ from numpy.typing import NDArray
 import soildoze
 from soildoze.observation import proprio_index
 from soildoze.research.episode import DatasetError, Episode
+from soildoze.research.scene import resolved_scene, vehicle_blade
 from soildoze.research.soils import draw_soil
 
 #: A machine policy: observation to action (lift rate, pitch rate in [-1, 1]).
@@ -99,82 +99,6 @@ _PITCH = proprio_index("pitch_rad")
 _LIFT_RATE = proprio_index("lift_rate_m_s")
 _PITCH_RATE = proprio_index("pitch_rate_rad_s")
 
-#: The keys that switch a subsystem's table on or off by a bool, as the core's overrides do.
-_SWITCHES = ("erosion", "compaction", "particles", "vehicle")
-
-
-def _scene_text(scene: str) -> str:
-    """The TOML text of a scene given by name (in ``envs/``) or path."""
-    p = Path(scene)
-    if p.suffix == ".toml" and p.exists():
-        return p.read_text()
-    return soildoze.asset(f"{scene}.toml")
-
-
-def _leaf_paths(table: dict[str, Any], key: str, prefix: tuple[str, ...] = ()
-                ) -> list[tuple[str, ...]]:
-    """The paths of every value named ``key`` in ``table`` (tables only if switchable)."""
-    found = []
-    for k, v in table.items():
-        if k == key and (k in _SWITCHES or not isinstance(v, dict)):
-            found.append((*prefix, k))
-        elif isinstance(v, dict):
-            found += _leaf_paths(v, key, (*prefix, k))
-    return found
-
-
-def _apply_override(doc: dict[str, Any], key: str, value: float | int | bool | str) -> None:
-    """Sets one override (a key or dotted path) in a scene's dict as the core does."""
-    paths = [tuple(key.split("."))] if "." in key else _leaf_paths(doc, key) or [(key,)]
-    *parents, last = paths[0]
-    node = doc
-    for part in parents:
-        node = node.setdefault(part, {})
-    old = node.get(last)
-    if last in _SWITCHES and isinstance(value, bool):
-        if not value:
-            node.pop(last, None)
-        elif last not in node:
-            node[last] = {}
-    elif isinstance(old, list) and isinstance(value, str):
-        node[last] = [s.strip() for s in value.split(",") if s.strip()]
-    elif isinstance(old, float) and isinstance(value, int):
-        node[last] = float(value)
-    else:
-        node[last] = value
-
-
-def resolved_scene(probe: soildoze.Sim, scene: str,
-                   overrides: dict[str, float | int | bool | str]) -> dict[str, Any]:
-    """The scene as ``probe`` runs it, after the overrides, nested as its TOML.
-
-    Args:
-        probe: A ``Sim`` built from ``scene`` and ``overrides``.
-        scene: The scene's name or path.
-        overrides: The overrides ``probe`` was built with.
-
-    Returns:
-        The core's own resolved scene (``Sim.scene_config``) where the core exports it;
-        from a core built before that, the scene's TOML with the overrides applied here
-        (the core has already validated them in building ``probe``).
-    """
-    config = getattr(probe, "scene_config", None)
-    if config is not None:
-        return dict(config)
-    doc = tomllib.loads(_scene_text(scene))
-    for key, value in overrides.items():
-        _apply_override(doc, key, value)
-    return doc
-
-
-def vehicle_blade(model: str) -> dict[str, Any]:
-    """The ``[blade]`` table of a vehicle: an embedded one (``ctl``) or a vehicle file."""
-    embedded = f"vehicles/{model}.toml"
-    text = soildoze.asset(embedded) if embedded in soildoze.asset_paths() \
-        else Path(model).read_text()
-    return tomllib.loads(text)["blade"]
-
-
 #: Scalar truth columns of a machine step (column: key of ``sim_slice_soil``): the FEE's
 #: inputs of the soil cut, averaged over the slices in contact (NaN when none is).
 _SLICE_MEANS = {"friction_angle": "friction_angle", "cohesion": "cohesion",
@@ -246,7 +170,7 @@ class MachineSource:
         self._frame_skip = probe.frame_skip
         self._steps = max(1, round(duration_s / self._dt))
         self._map_shape = probe.map_shape
-        self._doc = resolved_scene(probe, scene, self._overrides)
+        self._doc = resolved_scene(scene, self._overrides, probe=probe)
         doc = self._doc
         task = doc.get("task", {})
         # A machine's blade has the machine's geometry (the scene's [blade] sets only the
