@@ -23,9 +23,12 @@ __all__ = [
     "sim_slice_soil",
     "sim_soil_at",
     "__version__",
+    "PROPRIO_NAMES",
 ]
 
 __version__: str
+#: The proprioception's names, in their order at the end of every observation.
+PROPRIO_NAMES: tuple[str, ...]
 
 class SoilDozeError(Exception):
     """Base class of every SoilDoze error."""
@@ -133,6 +136,9 @@ class BladeRig:
     @property
     def scene_name(self) -> str: ...
     @property
+    def scene_config(self) -> dict[str, Any]:
+        """The resolved scene (defaults filled in, overrides applied), as nested dicts."""
+    @property
     def heights(self) -> NDArray[np.float64]: ...
     @property
     def bedrock(self) -> NDArray[np.float64]: ...
@@ -173,6 +179,9 @@ class Sim:
     @property
     def scene_name(self) -> str: ...
     @property
+    def scene_config(self) -> dict[str, Any]:
+        """The resolved scene (defaults filled in, overrides applied), as nested dicts."""
+    @property
     def heights(self) -> NDArray[np.float64]: ...
 
 def sim_slice_soil(sim: Sim) -> dict[str, Any]:
@@ -198,8 +207,15 @@ class SimBatch:
     def reset_one(self, index: int, seed: int) -> None: ...
     def reset_some(self, indices: list[int], seeds: list[int]) -> None: ...
     def step(
-        self, actions: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], dict[str, Any]]: ...
+        self, actions: NDArray[np.float64], resets: list[int | None] | None = None
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], dict[str, Any]]:
+        """Steps every sub-env in parallel; returns observations, rewards, terminated, info.
+
+        Sub-env ``i`` is reset with seed ``resets[i]`` instead when that is not None (its
+        action ignored). The info holds every key of the single env's, a row per sub-env.
+        """
+    def infos(self) -> dict[str, Any]:
+        """Every sub-env's info now, as ``step`` returns it."""
     def observations(self) -> NDArray[np.float32]: ...
     @property
     def num_envs(self) -> int: ...

@@ -16,25 +16,9 @@ end keeps code right whatever the map's size:
 
 from __future__ import annotations
 
-from soildoze import _core
-
-#: The proprioceptive values' names, in observation order (units in the names): the edge's
-#: height above the ground just ahead and above the target, the blade's pitch, the lift and
-#: pitch rates, speed over the commanded speed, soil resistance, the soil force along travel
-#: and up (each over the drawbar pull), and the tracks' mean slip (0 on the point-mass
-#: carrier). Read from the core; the tuple here serves a core built before it exported them.
-PROPRIO_NAMES: tuple[str, ...] = tuple(getattr(_core, "PROPRIO_NAMES", (
-    "edge_above_ground_m",
-    "edge_above_target_m",
-    "pitch_rad",
-    "lift_rate_m_s",
-    "pitch_rate_rad_s",
-    "speed_ratio",
-    "resistance_ratio",
-    "force_x_ratio",
-    "force_z_ratio",
-    "track_slip",
-)))
+# The core defines the layout (soildoze_core::env::task): names of the proprioception, in
+# observation order, units in the names.
+from soildoze._core import PROPRIO_NAMES
 
 #: How many proprioceptive values end every observation.
 PROPRIO_LEN = len(PROPRIO_NAMES)

@@ -1,9 +1,9 @@
 """Scenes as the core runs them: resolved after overrides, and a vehicle's blade.
 
 The research tools read values of a scene (the height map's spacing, the grid, the lane,
-the strata, the knobs' defaults). They read them from the scene the core resolved
-(``Sim.scene_config`` or ``BladeRig.scene_config``, nested as the TOML), so the values
-follow the overrides a run was built with.
+the strata, the knobs' defaults) from the scene the core resolved (``Sim.scene_config`` or
+``BladeRig.scene_config``: defaults filled in, overrides applied, nested as the TOML), so
+the values are the ones a run was built with.
 """
 
 from __future__ import annotations
@@ -16,50 +16,6 @@ import soildoze
 
 #: Scene overrides by key or dotted path, as ``soildoze.Sim`` and ``BladeRig`` take them.
 Overrides = dict[str, float | int | bool | str]
-
-#: The keys that switch a subsystem's table on or off by a bool, as the core's overrides do.
-_SWITCHES = ("erosion", "compaction", "particles", "vehicle")
-
-
-def _scene_text(scene: str) -> str:
-    """The TOML text of a scene given by name (in ``envs/``) or path."""
-    p = Path(scene)
-    if p.suffix == ".toml" and p.exists():
-        return p.read_text()
-    return soildoze.asset(f"{scene}.toml")
-
-
-def _leaf_paths(table: dict[str, Any], key: str, prefix: tuple[str, ...] = ()
-                ) -> list[tuple[str, ...]]:
-    """The paths of every value named ``key`` in ``table`` (tables only if switchable)."""
-    found = []
-    for k, v in table.items():
-        if k == key and (k in _SWITCHES or not isinstance(v, dict)):
-            found.append((*prefix, k))
-        elif isinstance(v, dict):
-            found += _leaf_paths(v, key, (*prefix, k))
-    return found
-
-
-def _apply_override(doc: dict[str, Any], key: str, value: float | int | bool | str) -> None:
-    """Sets one override (a key or dotted path) in a scene's dict as the core does."""
-    paths = [tuple(key.split("."))] if "." in key else _leaf_paths(doc, key) or [(key,)]
-    *parents, last = paths[0]
-    node = doc
-    for part in parents:
-        node = node.setdefault(part, {})
-    old = node.get(last)
-    if last in _SWITCHES and isinstance(value, bool):
-        if not value:
-            node.pop(last, None)
-        elif last not in node:
-            node[last] = {}
-    elif isinstance(old, list) and isinstance(value, str):
-        node[last] = [s.strip() for s in value.split(",") if s.strip()]
-    elif isinstance(old, float) and isinstance(value, int):
-        node[last] = float(value)
-    else:
-        node[last] = value
 
 
 def _probe(scene: str, overrides: Overrides) -> soildoze.Sim | soildoze.BladeRig:
@@ -81,25 +37,23 @@ def resolved_scene(scene: str, overrides: Overrides | None = None,
         scene: The scene's name or path.
         overrides: Overrides by key or dotted path.
         probe: A ``Sim`` or ``BladeRig`` already built from ``scene`` and ``overrides``
-            (one is built here if None and the core resolves scenes).
+            (one is built here if None).
 
     Returns:
-        The core's own resolved scene (``scene_config``) where the core exports it; from
-        a core built before that, the scene's TOML with the overrides applied here (the
-        core validates them when it builds the scene).
+        The core's resolved scene (``scene_config``).
+
+    Raises:
+        soildoze.SceneError: The scene or an override is wrong (the core's message).
     """
-    overrides = dict(overrides or {})
-    if hasattr(soildoze.Sim, "scene_config"):
-        config = (probe or _probe(scene, overrides)).scene_config
-        return dict(config)
-    doc = tomllib.loads(_scene_text(scene))
-    for key, value in overrides.items():
-        _apply_override(doc, key, value)
-    return doc
+    return dict((probe or _probe(scene, dict(overrides or {}))).scene_config)
 
 
 def vehicle_blade(model: str) -> dict[str, Any]:
-    """The ``[blade]`` table of a vehicle: an embedded one (``ctl``) or a vehicle file."""
+    """The ``[blade]`` table of a vehicle: an embedded one (``ctl``) or a vehicle file.
+
+    The core reads a scene's vehicle from this file as it stands (the scene's overrides
+    choose the file, ``vehicle.model``, but do not reach into it).
+    """
     embedded = f"vehicles/{model}.toml"
     text = soildoze.asset(embedded) if embedded in soildoze.asset_paths() \
         else Path(model).read_text()
