@@ -96,7 +96,8 @@ def vector_split(env_id: str, num_envs: int, threads: int, seconds: float) -> di
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the benchmark and prints the tables."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.bench",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="time per measurement, s")
     parser.add_argument("--envs", type=int, default=8, help="sub-envs of the vector env")
     args = parser.parse_args(argv)

@@ -218,7 +218,8 @@ def plot(rows: list[Row], path: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the study and writes the table and the plot."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.fidelity",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two values per knob, short runs")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/fidelity"))
     args = parser.parse_args(argv)

@@ -1,4 +1,6 @@
-"""The accuracy, stability and performance report: ``python -m soildoze.research.report [--quick]``.
+"""The accuracy, stability and performance report.
+
+Run as ``python -m soildoze.research.report [--quick]``.
 
 Writes ``report.md`` and PNG plots into ``--out`` (default ``out/report``):
 
@@ -367,7 +369,8 @@ def machine() -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the study and writes the report."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.report",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a reduced study (< 2 min)")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/report"))
     args = parser.parse_args(argv)

@@ -224,7 +224,8 @@ def plot(points: list[Point], path: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the cases and writes the table and the plot."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.scaling",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two settings per case, short runs")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/scaling"))
     args = parser.parse_args(argv)
