@@ -15,6 +15,10 @@ following the chassis over the ground, the carved soil a surcharge pile),
 ``SoilDozeParticles-v0`` (the same with the disturbed soil as particles: fidelity) and
 ``SoilDozeBlade-v0`` (the blade on a point-mass carrier, no tracks: speed):
 ``gymnasium.make("SoilDoze-v0")``.
+
+The observation's layout is :mod:`soildoze.observation`; the research and benchmark
+tooling (datasets, estimator, soil map, studies, report) is :mod:`soildoze.research`
+(``pip install 'soildoze[research]'``), which this package never imports.
 """
 
 import gymnasium as _gym
