@@ -1,6 +1,8 @@
 """The package's import graph: research tooling on top of the env package, no cycles."""
 
 import ast
+import importlib
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -63,3 +65,12 @@ def test_import_soildoze_loads_no_research_dependency():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+def test_every_command_readme_gives_is_a_module_with_a_main():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    names = set(re.findall(r"python\s+-m\s+(soildoze[\w.]*\w)", readme)) - {
+        "soildoze.research.NAME"}
+    assert {"soildoze.research.dataset", "soildoze.research.report"} <= names
+    for name in sorted(names):
+        assert callable(getattr(importlib.import_module(name), "main", None)), name
