@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand, RigProfile, RigSeries, AHEAD_OFFSETS};
-use soildoze_core::soil::fee::smooth_tool_friction;
+use soildoze_core::soil::fee::{moving_tool_friction, FeeInput};
 use soildoze_core::SimError;
 
 use crate::errors;
@@ -328,14 +328,21 @@ impl PyBladeRig {
         let rd = w.scene.soil.layers[0].relative_density.unwrap_or(m.material.density.relative_density);
         let p = m.material.properties(m.material.void_ratio_at(rd));
         let angle = w.scene.blade.angle_deg.to_radians();
+        let input = FeeInput {
+            depth,
+            blade_angle: angle,
+            surface_angle: 0.0,
+            friction_angle: p.friction_angle,
+            cohesion: p.cohesion,
+            unit_weight: p.unit_weight,
+            tool_friction_angle: m.tool_friction_angle,
+            adhesion: p.adhesion,
+            surcharge: 0.0,
+        };
         let (delta, adhesion) = match speed {
-            // The rig's blade moves along +x: its velocity along the face is -v cos(angle).
-            Some(v) => smooth_tool_friction(
-                m.tool_friction_angle,
-                p.adhesion,
-                -v * angle.cos(),
-                m.heuristics.tangent_fade,
-            ),
+            // The rig's blade moves along +x on level ground: the soil-tool friction takes
+            // its direction from the wedge sliding up the face, as the core's slices do.
+            Some(v) => moving_tool_friction(&input, [v, 0.0], m.heuristics.tangent_fade),
             None => (m.tool_friction_angle, p.adhesion),
         };
         let d = PyDict::new(py);

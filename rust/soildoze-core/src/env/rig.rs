@@ -4,9 +4,13 @@
 
 use crate::config::Scene;
 use crate::error::{SimError, SimResult};
-use crate::soil::fee::smooth_tool_friction;
+use crate::soil::fee::{moving_tool_friction, FeeInput};
 use crate::tool::blade::BladePose;
 use crate::world::{Ledger, SoilWorld};
+
+/// Most physics steps of one rig call: over an hour at 1/60 s; each step records about 70
+/// values, so the series stay under 150 MB.
+pub const MAX_STEPS: usize = 250_000;
 
 /// Distances ahead of the cutting edge at which the series sample the terrain, m: 0 to
 /// 2 m (the seed's `d_cutoff`) every 0.1 m.
@@ -171,7 +175,14 @@ impl BladeRig {
             None => self.world.scene.blade.angle_deg.to_radians(),
         };
         let dt = self.world.scene.dt_s;
-        let steps = (cmd.duration / dt).round().max(1.0) as usize;
+        let steps = (cmd.duration / dt).round().max(1.0);
+        check(
+            "duration",
+            steps <= MAX_STEPS as f64,
+            &format!("at most {MAX_STEPS} steps of the scene's dt_s = {dt} s ({} s)", MAX_STEPS as f64 * dt),
+            cmd.duration,
+        )?;
+        let steps = steps as usize;
         let [x0, y0, ground] = self.start();
         let z = ground - cmd.depth;
         self.world.reset_blade();
@@ -194,8 +205,8 @@ impl BladeRig {
     /// own (finite differences). Returns the series and the ledger before and after.
     pub fn run_profile(&mut self, p: &RigProfile) -> SimResult<(RigSeries, Ledger, Ledger)> {
         let n = p.depth.len();
-        if n == 0 || n > 3_600_000 {
-            return Err(SimError::invalid("depth", "1 to 3,600,000 per-step commands", n as f64));
+        if n == 0 || n > MAX_STEPS {
+            return Err(SimError::invalid("depth", &format!("1 to {MAX_STEPS} per-step commands"), n as f64));
         }
         for (name, len) in [("speed", p.speed.len()), ("blade_angle", p.blade_angle.len())] {
             if len != n {
@@ -291,10 +302,21 @@ impl BladeRig {
                 top.map_or((0, w.materials[0].loose_void_ratio), |l| (l.material as usize, l.void_ratio));
             let sm = &w.materials[m];
             let p = sm.material.properties(e);
-            let face = pose.face();
-            let v_face = velocity[0] * face[0] + velocity[1] * face[1] + velocity[2] * face[2];
-            let (delta, ca) =
-                smooth_tool_friction(sm.tool_friction_angle, p.adhesion, v_face, sm.heuristics.tangent_fade);
+            // As the blade's slices would take them at the mean fitted surface, at zero depth.
+            let alpha = s.alpha.last().copied().unwrap_or(0.0);
+            let input = FeeInput {
+                depth: 0.0,
+                blade_angle: (pose.angle + alpha).clamp(1e-3, std::f64::consts::PI - 1e-3),
+                surface_angle: alpha,
+                friction_angle: p.friction_angle,
+                cohesion: p.cohesion,
+                unit_weight: p.unit_weight,
+                tool_friction_angle: sm.tool_friction_angle,
+                adhesion: p.adhesion,
+                surcharge: 0.0,
+            };
+            let v_cut = [velocity[0] * f[0] + velocity[1] * f[1], velocity[2]];
+            let (delta, ca) = moving_tool_friction(&input, v_cut, sm.heuristics.tangent_fade);
             truth = [p.friction_angle, p.cohesion, p.unit_weight, e, p.relative_density, delta, ca];
         } else {
             let c = contact.len() as f64;
