@@ -18,9 +18,10 @@ The model of one step (per metre of blade width, times the width):
 - The force passes the solver's first-order force filter ``a = 0.5`` (Vortex's "FEE Force
   Filtering Factor", the same in every preset; a solver setting, not a soil property),
   started at the window's first prediction.
-- ``delta`` and ``c_a`` carry the rig's velocity smoothing ``tanh(-C1 v_face)`` with the
-  tool's ``C1 = 100 s/m`` (a property of the tool interface, not of the soil) and the
-  blade's own sensed velocity.
+- ``delta`` and ``c_a`` carry the core's velocity smoothing ``tanh(C1 v_rel)`` with the
+  tool's ``C1 = 100 s/m`` (a property of the tool interface, not of the soil), ``v_rel``
+  the failure wedge's sliding velocity up the face relative to the blade, from the blade's
+  own sensed velocity (:func:`friction_fade`).
 
 Uncertainties are one standard deviation from the Jacobian at the solution:
 ``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance; the report gives their
@@ -88,7 +89,7 @@ class Window:
     fx: NDArray[np.float64]
     fz: NDArray[np.float64]
     angle: NDArray[np.float64]
-    v_face: NDArray[np.float64]
+    vx: NDArray[np.float64]
     vz: NDArray[np.float64]
     sensed: dict[str, NDArray[np.float64]]  # depth, alpha, rho, pile_x, pile_h (2-D)
     true: dict[str, NDArray[np.float64]]  # depth, alpha, rho, surcharge (per m), params
@@ -155,6 +156,36 @@ def _pile_area(offsets: NDArray[np.float64], pile: NDArray[np.float64],
     return cum[rows, j] + part
 
 
+def friction_fade(vx: NDArray[np.float64], vz: NDArray[np.float64],
+                  fee_args: dict[str, Any], delta: Any, adhesion: Any) -> NDArray[np.float64]:
+    """The factor on ``delta`` and ``c_a`` of a blade moving at ``(vx, vz)``, as the core's.
+
+    The soil-tool friction takes its direction and fade from the wedge sliding up the face
+    relative to the blade (the core's ``soil::fee::moving_tool_friction``), on the wedge
+    the material's own ``delta`` and ``c_a`` give (``beta = 0`` where none is admissible):
+    ``v_rel = (vx sin(alpha + beta) - vz cos(alpha + beta)) / sin(rho + beta)``, with
+    ``alpha`` no lower than ``-phi``, and the factor is ``tanh(C1 v_rel)``.
+
+    Args:
+        vx: The blade's velocity along travel, m/s.
+        vz: Its velocity up, m/s.
+        fee_args: ``depth``, ``blade_angle`` (rho), ``surface_angle``, ``friction_angle``,
+            ``cohesion`` and ``unit_weight`` as :func:`soildoze.fee` takes them.
+        delta: The material's soil-tool friction angle, rad.
+        adhesion: The material's adhesion, Pa.
+
+    Returns:
+        The factor per step, in [-1, 1].
+    """
+    # The wedge without surcharge: beta depends on the loads only below phi = 5 deg, under
+    # the fit's lowest friction angle (_LOWER).
+    beta = soildoze.fee(**fee_args, tool_friction_angle=delta, adhesion=adhesion,
+                        surcharge=0.0)["beta"]
+    a = np.maximum(fee_args["surface_angle"], -fee_args["friction_angle"]) + beta
+    v_rel = (vx * np.sin(a) - vz * np.cos(a)) / np.sin(fee_args["blade_angle"] + beta)
+    return np.asarray(np.tanh(TANGENT_FADE_S_PER_M * v_rel))
+
+
 def predict(
     theta: NDArray[np.float64], w: Window, geometry: str, width: float, kappa: float = 1.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -177,10 +208,10 @@ def predict(
     down, up = (theta[5], theta[6]) if len(theta) > 5 else (0.0, 0.0)
     g = {"true": w.true, "sensed": w.sensed, "sensed_local": w.sensed_local}[geometry]
     assert g is not None, f"window has no {geometry} geometry"
-    k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
-    args = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
-                surface_angle=g["alpha"], friction_angle=phi, cohesion=c, unit_weight=gamma,
-                tool_friction_angle=k * delta, adhesion=k * ca)
+    base = dict(depth=g["depth"], blade_angle=np.clip(g["rho"], 1e-3, math.pi - 1e-3),
+                surface_angle=g["alpha"], friction_angle=phi, cohesion=c, unit_weight=gamma)
+    k = friction_fade(w.vx, w.vz, base, delta, ca)
+    args = dict(**base, tool_friction_angle=k * delta, adhesion=k * ca)
     if geometry == "true":
         out = soildoze.fee(**args, surcharge=w.true["surcharge"])
     else:
@@ -293,7 +324,6 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
         pile = np.stack(table.column("ahead_pile").to_numpy(zero_copy_only=False))
         sensed = sensed_geometry(ahead, offsets, col["z"], col["angle"])
         local = sensed_geometry(ahead, offsets, col["z"], col["angle"], **LOCAL_FIT)
-        v_face = -col["vx"] * np.cos(col["angle"]) + col["vz"] * np.sin(col["angle"])
         ok = np.zeros(len(col["t"]), bool)
         ok[skip:] = True
         ok &= (sensed["depth"] > min_depth) & (col["true_depth"] > min_depth)
@@ -311,7 +341,7 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
             }
             out.append(Window(
                 episode=int(col["episode"][0]),
-                fx=col["fx"][s], fz=col["fz"][s], angle=col["angle"][s], v_face=v_face[s],
+                fx=col["fx"][s], fz=col["fz"][s], angle=col["angle"][s], vx=col["vx"][s],
                 vz=col["vz"][s],
                 sensed={"depth": sensed["depth"][s], "alpha": sensed["alpha"][s],
                         "rho": sensed["rho"][s], "pile_x": offsets, "pile_h": pile[s]},
@@ -329,11 +359,11 @@ def calibrate_kappa(train: list[Window], width: float) -> float:
     ratios = []
     for w in train:
         theta = np.array([w.truth[p] for p in PARAMS])
-        k = np.tanh(-TANGENT_FADE_S_PER_M * w.v_face)
-        first = soildoze.fee(depth=w.sensed["depth"], blade_angle=w.sensed["rho"],
-                             surface_angle=w.sensed["alpha"], friction_angle=theta[0],
-                             cohesion=theta[1], unit_weight=theta[2],
-                             tool_friction_angle=k * theta[3], adhesion=k * theta[4],
+        base = dict(depth=w.sensed["depth"], blade_angle=w.sensed["rho"],
+                    surface_angle=w.sensed["alpha"], friction_angle=theta[0],
+                    cohesion=theta[1], unit_weight=theta[2])
+        k = friction_fade(w.vx, w.vz, base, theta[3], theta[4])
+        first = soildoze.fee(**base, tool_friction_angle=k * theta[3], adhesion=k * theta[4],
                              surcharge=0.0)
         beta = np.where(first["beta"] > 0, first["beta"], math.pi / 4)
         l1 = w.sensed["depth"] * (1 / np.tan(w.sensed["rho"]) + 1 / np.tan(beta))
@@ -369,7 +399,6 @@ def machine_windows(cols: dict[str, NDArray[Any]], frame_skip: int, length: int 
     ok &= (cols["edge_above_ground"] < -min_depth) & (cols["true_depth"] > min_depth)
     ok &= np.isfinite(cols["true_friction_angle"])
     angle = cols["angle"]
-    v_face = -cols["vx"] * np.cos(angle) + cols["vz"] * np.sin(angle)
     out: list[Window] = []
     run: list[int] = []
     for i in range(n + 1):
@@ -387,7 +416,7 @@ def machine_windows(cols: dict[str, NDArray[Any]], frame_skip: int, length: int 
                      "adhesion": float(np.mean(cols["true_material_adhesion"][s]))}
             out.append(Window(
                 episode=int(cols["episode"][0]) if "episode" in cols else 0,
-                fx=cols["fx"][s], fz=cols["fz"][s], angle=angle[s], v_face=v_face[s],
+                fx=cols["fx"][s], fz=cols["fz"][s], angle=angle[s], vx=cols["vx"][s],
                 vz=cols["vz"][s], sensed={},
                 true={"depth": cols["true_depth"][s], "alpha": cols["true_alpha"][s],
                       "rho": cols["true_rho"][s],
