@@ -15,6 +15,10 @@ following the chassis over the ground, the carved soil a surcharge pile),
 ``SoilDozeParticles-v0`` (the same with the disturbed soil as particles: fidelity) and
 ``SoilDozeBlade-v0`` (the blade on a point-mass carrier, no tracks: speed):
 ``gymnasium.make("SoilDoze-v0")``.
+
+The observation's layout is :mod:`soildoze.observation`; the research and benchmark
+tooling (datasets, estimator, soil map, studies, report) is :mod:`soildoze.research`
+(``pip install 'soildoze[research]'``), which this package never imports.
 """
 
 import gymnasium as _gym
@@ -37,6 +41,7 @@ from soildoze._core import (
 from soildoze.baseline import grade_controller
 from soildoze.env import SoilDozeEnv
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
+from soildoze.observation import PROPRIO_NAMES, proprio_index
 from soildoze.vector import SoilDozeVectorEnv
 
 #: Registered env ids and their scenes. The TimeLimit is twice the steps the lane takes
@@ -60,6 +65,7 @@ for _id, _scene in ENV_IDS.items():
 __all__ = [
     "ENV_IDS",
     "FEE_OUTPUT_KEYS",
+    "PROPRIO_NAMES",
     "BladeRig",
     "InvalidAction",
     "InvalidArgument",
@@ -76,5 +82,6 @@ __all__ = [
     "asset_paths",
     "fee",
     "grade_controller",
+    "proprio_index",
     "scenes",
 ]

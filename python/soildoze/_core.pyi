@@ -1,12 +1,35 @@
 """Type stubs of the native module ``soildoze._core`` (built from rust/soildoze-py)."""
 
+from collections.abc import Sequence
 from os import PathLike
-from typing import Any
+from typing import Any, Self, final
 
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = [
+    "SoilDozeError",
+    "SceneError",
+    "MaterialError",
+    "InvalidArgument",
+    "InvalidAction",
+    "fee_batch",
+    "asset",
+    "asset_paths",
+    "SoilMaterial",
+    "BladeRig",
+    "Sim",
+    "SimBatch",
+    "scenes",
+    "sim_slice_soil",
+    "sim_soil_at",
+    "__version__",
+    "PROPRIO_NAMES",
+]
+
 __version__: str
+#: The proprioception's names, in their order at the end of every observation.
+PROPRIO_NAMES: tuple[str, ...]
 
 class SoilDozeError(Exception):
     """Base class of every SoilDoze error."""
@@ -39,6 +62,7 @@ def fee_batch(
 def asset(path: str) -> str: ...
 def asset_paths() -> list[str]: ...
 
+@final
 class SoilMaterial:
     """A soil material: a preset or a TOML file, validated."""
 
@@ -66,16 +90,17 @@ class SoilMaterial:
 
 def scenes() -> list[str]: ...
 
+@final
 class BladeRig:
     """The seed's simplified blade environment: a kinematic blade cutting a scene's soil."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str | PathLike[str] | None = None,
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
+    ) -> Self: ...
     def run(
         self,
         *,
@@ -112,6 +137,9 @@ class BladeRig:
     @property
     def scene_name(self) -> str: ...
     @property
+    def scene_config(self) -> dict[str, Any]:
+        """The resolved scene (defaults filled in, overrides applied), as nested dicts."""
+    @property
     def heights(self) -> NDArray[np.float64]: ...
     @property
     def bedrock(self) -> NDArray[np.float64]: ...
@@ -119,19 +147,20 @@ class BladeRig:
     def property_maps(self) -> dict[str, NDArray[Any]]: ...
     def fee_inputs(self, depth: float, speed: float | None = None) -> dict[str, float]: ...
 
+@final
 class Sim:
     """One grading episode over a scene (``soildoze_core::task``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str = "soildoze_v0",
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
+    ) -> Self: ...
     def reset(self, seed: int) -> tuple[NDArray[np.float32], dict[str, Any]]: ...
     def step(
-        self, action: list[float]
+        self, action: Sequence[float] | NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, dict[str, Any]]: ...
     def render(self, width: int = 640, height: int = 128) -> NDArray[np.uint8]: ...
     @property
@@ -151,6 +180,9 @@ class Sim:
     @property
     def scene_name(self) -> str: ...
     @property
+    def scene_config(self) -> dict[str, Any]:
+        """The resolved scene (defaults filled in, overrides applied), as nested dicts."""
+    @property
     def heights(self) -> NDArray[np.float64]: ...
 
 def sim_slice_soil(sim: Sim) -> dict[str, Any]:
@@ -159,24 +191,32 @@ def sim_slice_soil(sim: Sim) -> dict[str, Any]:
 def sim_soil_at(sim: Sim, z: NDArray[np.float64]) -> dict[str, Any]:
     """Per grid cell: the soil of the layer at elevation ``z[iy, ix]`` (grid-shaped arrays)."""
 
+@final
 class SimBatch:
     """N grading episodes stepped in parallel by Rust worker threads."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scene: str = "soildoze_v0",
         num_envs: int = 1,
         num_threads: int = 1,
         soil: str | None = None,
         seed: int = 0,
         **overrides: float | int | bool | str,
-    ) -> None: ...
-    def reset(self, seeds: list[int]) -> NDArray[np.float32]: ...
+    ) -> Self: ...
+    def reset(self, seeds: Sequence[int]) -> NDArray[np.float32]: ...
     def reset_one(self, index: int, seed: int) -> None: ...
-    def reset_some(self, indices: list[int], seeds: list[int]) -> None: ...
+    def reset_some(self, indices: Sequence[int], seeds: Sequence[int]) -> None: ...
     def step(
-        self, actions: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], dict[str, Any]]: ...
+        self, actions: NDArray[np.float64], resets: Sequence[int | None] | None = None
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], dict[str, Any]]:
+        """Steps every sub-env in parallel; returns observations, rewards, terminated, info.
+
+        Sub-env ``i`` is reset with seed ``resets[i]`` instead when that is not None (its
+        action ignored). The info holds every key of the single env's, a row per sub-env.
+        """
+    def infos(self) -> dict[str, Any]:
+        """Every sub-env's info now, as ``step`` returns it."""
     def observations(self) -> NDArray[np.float32]: ...
     @property
     def num_envs(self) -> int: ...

@@ -1,4 +1,6 @@
-"""How the cost of a step grows with what it touches: ``python -m soildoze.scaling [--quick]``.
+"""How the cost of a step grows with what it touches.
+
+Run as ``python -m soildoze.research.scaling [--quick]``.
 
 Each case grows one quantity, everything else at the scene's value, and times a step:
 
@@ -31,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 import soildoze
-from soildoze import fidelity
+from soildoze.research import fidelity
 
 #: The point-mass carrier's lane: its blade width is the scene's (the CTL's is its vehicle's).
 ENV_SCENE = "soildoze_blade_v0"
@@ -222,7 +224,8 @@ def plot(points: list[Point], path: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the cases and writes the table and the plot."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.scaling",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two settings per case, short runs")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/scaling"))
     args = parser.parse_args(argv)

@@ -1,6 +1,6 @@
 """Throughput of the SoilDoze envs beside Gymnasium's MuJoCo peers, measured in one run.
 
-``python -m soildoze.bench [--seconds S] [--envs N]`` prints, for every registered
+``python -m soildoze.research.bench [--seconds S] [--envs N]`` prints, for every registered
 SoilDoze id and for ``Ant-v5`` and ``HalfCheetah-v5`` (when ``mujoco`` is installed: the
 ``bench`` extra), the steps per second of one env with random actions
 (``gymnasium.utils.performance.benchmark_step``), then the native vector env's
@@ -96,7 +96,8 @@ def vector_split(env_id: str, num_envs: int, threads: int, seconds: float) -> di
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the benchmark and prints the tables."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m soildoze.research.bench",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="time per measurement, s")
     parser.add_argument("--envs", type=int, default=8, help="sub-envs of the vector env")
     args = parser.parse_args(argv)
