@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 
 /// Bottom first; modules in one layer may not name each other unless listed as below.
 const LAYERS: &[&[&str]] = &[
-    &["error", "rng", "assets", "info"],
+    &["error"],
+    &["rng", "assets", "info"],
     &["config"],
     &["soil"],
     &["terrain"],
