@@ -1,0 +1,137 @@
+"""Hostile inputs raise a named ``SoilDozeError`` quickly, in bounded memory, and leave a
+working env behind: sizes past the state budget, values that would hang a step, NaN and
+infinities, files that are not small regular files, a step after the episode ended, and a
+long native call that Ctrl-C must stop."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import soildoze
+
+#: (env id, keyword arguments, the key the error must name).
+HOSTILE = [
+    ("SoilDoze-v0", {"cell_size_m": 0.0016}, "grid.cell_size_m"),
+    ("SoilDoze-v0", {"grid.length_m": 2000.0, "grid.width_m": 200.0}, "grid.cell_size_m"),
+    ("SoilDoze-v0", {"task.frame_skip": 10**12}, "task.frame_skip"),
+    ("SoilDoze-v0", {"fee.cutoff_distance_m": 1e6}, "fee.cutoff_distance_m"),
+    ("SoilDozeBlade-v0", {"blade.width_m": 1e12}, "blade.width_m"),
+    ("SoilDozeBlade-v0", {"terrain.slope_y": 2**63 - 1}, "terrain.slope_y"),
+    ("SoilDoze-v0", {"task.map_ahead": 2**63 - 1}, "task.map_ahead"),
+    ("SoilDoze-v0", {"task.lane_start_x_m": -math.inf}, "task.lane_start_x_m"),
+    ("SoilDoze-v0", {"task.lane_end_x_m": math.inf}, "task.lane_end_x_m"),
+    ("SoilDoze-v0", {"task.pitch_limit_rad": -1.0}, "task.pitch_limit_rad"),
+    ("SoilDoze-v0", {"scene": "/dev/zero"}, "/dev/zero"),
+] + [
+    ("SoilDoze-v0", {key: math.nan}, key)
+    for key in [
+        "task.target_height_m",
+        "task.map_behind_m",
+        "task.start_edge_height_m",
+        "task.effort_penalty",
+        "task.stall_penalty",
+        "task.pitch_limit_rad",
+        "task.stall_speed_fraction",
+        "vehicle.start_x_m",
+        "vehicle.start_y_m",
+        "vehicle.yaw_deg",
+    ]
+]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "key"), HOSTILE, ids=[str(k) for _, k, _ in HOSTILE])
+def test_hostile_values_raise_a_named_error_quickly(env_id: str, kwargs: dict, key: str) -> None:
+    t0 = time.monotonic()
+    with pytest.raises(soildoze.SoilDozeError, match=key.replace(".", r"\.")):
+        gym.make(env_id, **kwargs)
+    assert time.monotonic() - t0 < 2.0
+    # The process is fine: a default env still builds and steps.
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    obs, reward, *_ = env.step(np.zeros(2, np.float32))
+    assert np.all(np.isfinite(obs)) and math.isfinite(float(reward))
+
+
+def test_sizes_past_the_budget_are_refused_before_they_allocate() -> None:
+    # Under a 1.5 GB address-space limit: the refusal must come before any allocation
+    # (the 3.6e7-cell grid took 7.9 GB when it was accepted).
+    code = textwrap.dedent(
+        """
+        import resource
+        resource.setrlimit(resource.RLIMIT_AS, (1_500_000_000, 1_500_000_000))
+        import soildoze
+        try:
+            soildoze.Sim("soildoze_v0", cell_size_m=0.0016)
+        except soildoze.SceneError as e:
+            print("refused:", e)
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "refused:" in out.stdout and "GiB" in out.stdout, out.stdout
+
+
+def test_the_vector_env_refuses_absurd_thread_counts() -> None:
+    with pytest.raises(soildoze.InvalidArgument, match="num_threads"):
+        soildoze.SoilDozeVectorEnv(num_envs=2, num_threads=100_000)
+
+
+def test_stepping_after_termination_raises_until_reset() -> None:
+    env = gym.make("SoilDozeBlade-v0").unwrapped
+    env.reset(seed=0)
+    for _ in range(1000):
+        *_, terminated, _, _ = env.step(np.array([1.0, 0.0], np.float32))
+        if terminated:
+            break
+    assert terminated
+    with pytest.raises(soildoze.SoilDozeError, match="reset"):
+        env.step(np.zeros(2, np.float32))
+    env.reset(seed=1)
+    env.step(np.zeros(2, np.float32))
+
+
+def test_a_refused_rig_command_leaves_the_terrain_as_it_was() -> None:
+    rig = soildoze.BladeRig("blade_fee")
+    rig.run(depth=0.1, speed=0.5, duration=0.5, reset=False)
+    before = rig.heights.copy()
+    with pytest.raises(soildoze.InvalidArgument, match="depth"):
+        rig.run(depth=math.nan, speed=0.5, duration=0.5)
+    np.testing.assert_array_equal(rig.heights, before)
+
+
+def test_ctrl_c_stops_a_long_rig_run_within_a_second() -> None:
+    # An hour of blade motion at 1 ms steps would take minutes: SIGINT must end it.
+    code = textwrap.dedent(
+        """
+        import soildoze
+        rig = soildoze.BladeRig("blade_fee", dt_s=1e-3)
+        print("ready", flush=True)
+        try:
+            rig.run(depth=0.1, speed=0.5, duration=240.0)
+            print("finished", flush=True)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        line = p.stdout.readline().strip()
+        elapsed = time.monotonic() - t0
+    finally:
+        p.kill()
+        p.wait()
+    assert line == "interrupted"
+    assert elapsed < 1.0
