@@ -1,7 +1,12 @@
 //! The soil world: the height grid, the scene's materials, a blade, its pile and the
 //! subsystems the scene lists, stepped in the design's order (`docs/design.md`: blade
-//! forces, carving, pile, erosion, compaction). A subsystem the scene leaves out is `None`: not allocated, not
-//! stepped.
+//! forces, carving, particles, pile, erosion, compaction). A subsystem the scene leaves out
+//! is `None`: not allocated, not stepped.
+//!
+//! The blade's wrench of a step is the slices' (the FEE at this pose, and the sliding
+//! friction of the pile beyond each wedge's top, `tool::pile`) plus, with particles, the
+//! reaction of the particles the blade shoved during the step (`particles`): the loose soil
+//! pushed along costs what it resists with, whichever carries it.
 
 use crate::config::Scene;
 use crate::error::SimResult;
@@ -84,8 +89,15 @@ pub struct SoilWorld {
 /// What one step did.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct StepReport {
-    /// The soil's wrench (tool on soil, world; torque of the force on the blade).
+    /// The soil's wrench (tool on soil, world; torque of the force on the blade about the
+    /// cutting edge's centre): the slices' (FEE and the pile's sliding friction) plus the
+    /// particles' reaction, `particles`.
     pub wrench: BladeWrench,
+    /// The particles' share of `wrench`: the blade's impulse on them this step over dt
+    /// (zero without particles).
+    pub particles: BladeWrench,
+    /// The pile's sliding friction summed over the slices, N along travel (in `wrench`).
+    pub pile_drag: f64,
     /// Solids carved from the grid this step, m^3.
     pub carved: f64,
 }
@@ -224,6 +236,8 @@ impl SoilWorld {
             None => &pile,
         };
         let wrench = self.blade.soil_forces(&pose, velocity, &self.grid, &self.materials, surcharge);
+        let pile_drag = self.blade.slices.iter().map(|s| s.diag.pile_drag).sum();
+        let mut reaction = BladeWrench::default();
         let prev = self.prev_pose.unwrap_or(pose);
         let f = pose.forward();
         let travel = ((pose.edge[0] - prev.edge[0]) * f[0] + (pose.edge[1] - prev.edge[1]) * f[1]).max(0.0);
@@ -232,8 +246,20 @@ impl SoilWorld {
             let (from, to) = (BladeBox::of(&self.blade, &prev), BladeBox::of(&self.blade, &pose));
             let depths: Vec<f64> = self.blade.slices.iter().map(|s| s.diag.depth).collect();
             particles.spawn(&to, &depths);
-            let changed = particles.step(&mut self.grid, Some(&from), Some(&to), self.scene.dt_s);
-            self.mark_dirty(changed);
+            let dt = self.scene.dt_s;
+            let report = particles.step(&mut self.grid, Some(&from), Some(&to), dt);
+            // Newton's third law: the blade receives what it gave the particles this step,
+            // as a force over the step (tool on soil: the blade's impulse on them over dt)
+            // and the moment of their force on it about the edge. It joins this step's
+            // wrench, not the next one's: the carriers read the wrench only after `step`
+            // returns, so the reaction of the sweep from the last pose to this one reaches
+            // them with the FEE of this pose and no lag, the step's report balances its own
+            // momentum exchange, and no reaction outlives a reset or a jump of the pose.
+            reaction = BladeWrench {
+                force: report.blade_impulse.map(|j| j / dt),
+                torque: report.blade_moment.map(|m| m / dt),
+            };
+            self.mark_dirty(report.changed);
         }
         self.move_pile(&pose, travel, velocity);
         if self.erosion.is_some() {
@@ -270,7 +296,8 @@ impl SoilWorld {
             self.dirty_tiles.fill(false);
         }
         if let Some((models, mats)) = &self.compaction {
-            // The blade's downward push on the soil bears on the strip under its edge.
+            // The blade's downward push on the soil bears on the strip under its edge: the
+            // slices' wrench (the particles' reaction is on the face, not under the edge).
             let push = -wrench.force[2];
             if push > 0.0 {
                 let pressure = push / (self.blade.width * self.blade.thickness);
@@ -290,7 +317,11 @@ impl SoilWorld {
             }
         }
         self.prev_pose = Some(pose);
-        StepReport { wrench, carved }
+        let total = BladeWrench {
+            force: std::array::from_fn(|c| wrench.force[c] + reaction.force[c]),
+            torque: std::array::from_fn(|c| wrench.torque[c] + reaction.torque[c]),
+        };
+        StepReport { wrench: total, particles: reaction, pile_drag, carved }
     }
 
     /// Cells (index, slice) whose centres lie within `behind` m behind the edge and within

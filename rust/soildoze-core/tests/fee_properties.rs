@@ -214,11 +214,13 @@ fn keep_alive_holds_the_last_force_for_a_bounded_time() {
     let scene = blade_fee_with("keep_alive = true\nkeep_alive_separation_m = 0.2\n", None);
     let mut rig = BladeRig::new(&scene, 0, None).unwrap();
     let (s, _, _) = rig.run_profile(&profile(&[(60, 0.1), (120, -0.05)])).unwrap();
-    let cut = s.fx[59];
+    // The FEE's share of the force: the carved pile's sliding friction is not held.
+    let fee: Vec<f64> = s.fx.iter().zip(&s.pile_drag).map(|(f, p)| f - p).collect();
+    let cut = fee[59];
     assert!(cut > 1000.0, "{cut}");
     let held = KEEP_ALIVE_MAX_STEPS as usize;
-    assert!(s.fx[60..60 + held].iter().all(|&f| f == cut), "{:?}", &s.fx[55..60 + held]);
-    assert!(s.fx[60 + held] < 0.75 * cut && s.fx[179].abs() < 1e-9 * cut, "{:?}", &s.fx[60 + held..]);
+    assert!(fee[60..60 + held].iter().all(|&f| (f - cut).abs() <= 1e-12 * cut), "{:?}", &fee[55..60 + held]);
+    assert!(fee[60 + held] < 0.75 * cut && fee[179].abs() < 1e-9 * cut, "{:?}", &fee[60 + held..]);
 }
 
 #[test]
@@ -238,7 +240,9 @@ fn each_slice_filters_with_the_material_it_cuts() {
     // from step 61 the cut is steady again.
     let run = |lower: &str| {
         let mut rig = BladeRig::new(&blade_fee_with("", Some(&layers(lower))), 0, None).unwrap();
-        rig.run_profile(&profile(&[(60, 0.25), (60, 0.2)])).unwrap().0.fx
+        // The FEE's share of the force (the carved pile's sliding friction grows with it).
+        let s = rig.run_profile(&profile(&[(60, 0.25), (60, 0.2)])).unwrap().0;
+        s.fx.iter().zip(&s.pile_drag).map(|(f, p)| f - p).collect::<Vec<_>>()
     };
     let fx = run(&path.to_string_lossy());
     assert!((fx[61] - fx[62]).abs() < 1e-9 * fx[62], "{:?}", &fx[59..63]);

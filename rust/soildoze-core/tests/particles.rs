@@ -1,5 +1,5 @@
 //! Soil particles: stability, rest, angle of repose, the ledger over long blade runs,
-//! determinism and the particle-free scenes.
+//! determinism, the particle-free scenes, and the blade's momentum exchange with them.
 mod common;
 
 use soildoze_core::config::ParticlesConfig;
@@ -7,8 +7,10 @@ use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand};
 use soildoze_core::particles::Particles;
 use soildoze_core::rng::Rng;
+use soildoze_core::soil::state::GRAVITY;
 use soildoze_core::soil::SceneMaterial;
 use soildoze_core::terrain::grid::{Grid, Layer};
+use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 
 /// The scene's materials (sand over loam) with their constants.
@@ -243,4 +245,147 @@ fn particles_load_the_wedge_and_are_absent_without_the_table() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("particles.radius_m") && err.contains("-1"), "{err}");
+}
+
+/// The particle scene with `overrides`, its terrain replaced by flat sand at z = 0, and the
+/// blade's pose skimming it at x = 1 m (d = 0).
+fn flat_particle_world(overrides: &[(&str, OverrideValue)]) -> (SoilWorld, BladePose) {
+    let ov: Vec<(String, OverrideValue)> =
+        overrides.iter().map(|(k, v)| ((*k).to_owned(), v.clone())).collect();
+    let scene = Scene::load("blade_particles", &ov).unwrap();
+    let mut world = SoilWorld::new(&scene, 0, None).unwrap();
+    let (nx, ny, cell, origin) =
+        (world.grid.nx(), world.grid.ny(), world.grid.cell_size(), world.grid.origin());
+    let mut g = Grid::new(nx, ny, cell, origin, vec![-1.0; nx * ny]);
+    for i in 0..nx * ny {
+        g.push_layer(i, Layer { thickness: 1.0, void_ratio: 0.7, material: 0, disturbed: false });
+    }
+    world.grid = g;
+    let pose = BladePose { edge: [1.0, 0.0, 0.0], yaw: 0.0, angle: 80f64.to_radians() };
+    (world, pose)
+}
+
+fn particle_mass(p: &Particles, i: usize) -> f64 {
+    p.solid[i] * p.materials[p.material[i] as usize].unit_weight / GRAVITY
+}
+
+#[test]
+fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
+    let (mut world, mut pose) = flat_particle_world(&[("particles.merge", OverrideValue::Bool(false))]);
+    let mu = world.materials[0].tan_loose_friction;
+    let dt = world.scene.dt_s;
+    // A heap of sand particles against the face across the blade's width, about 5.1 kN: a
+    // triangular section up to 0.55 m high at the face, its free side at 33 deg, in square layers.
+    let p = world.particles.as_mut().unwrap();
+    let (r, solid) = (p.config.radius_m, p.materials[0].solid);
+    let each = solid * p.materials[0].unit_weight;
+    let want = (5100.0 / each).round() as usize;
+    let (height, tan) = (0.55, 33f64.to_radians().tan());
+    'fill: for k in 0.. {
+        let z = r + 2.0 * r * k as f64;
+        assert!(z < height, "the heap holds fewer than {want} particles");
+        let reach = (height - z) / tan;
+        let nx = (reach / (2.0 * r)) as usize;
+        for j in 0..19 {
+            for i in 0..nx {
+                let q = [pose.edge[0] + 1.2 * r + 2.0 * r * i as f64, -0.9 + 0.1 * j as f64, z];
+                for dy in [0.0, 2.0 * r] {
+                    p.push([q[0], q[1] + dy, q[2]], [0.0; 3], 0, solid);
+                    if p.len() == want {
+                        break 'fill;
+                    }
+                }
+            }
+        }
+    }
+    let weight = p.len() as f64 * each;
+    // The heap settles against the still blade, then the blade shoves it at 0.5 m/s.
+    for _ in 0..30 {
+        world.step(pose, [0.0; 3]);
+    }
+    let speed = 0.5;
+    let mut fx = Vec::new();
+    for _ in 0..120 {
+        pose.edge[0] += speed * dt;
+        let r = world.step(pose, [speed, 0.0, 0.0]);
+        assert!(world.blade.slices.iter().all(|s| s.diag.depth <= 0.0));
+        assert_eq!(r.pile_drag, 0.0, "with particles nothing is in the pile");
+        fx.push(r.wrench.force[0]);
+    }
+    let mean = fx[30..].iter().sum::<f64>() / (fx.len() - 30) as f64;
+    eprintln!(
+        "skimming (d = 0) at {speed} m/s with {weight:.0} N of particles: mean fx {mean:.0} N = {:.3} W \
+         (mu {mu:.3})",
+        mean / weight
+    );
+    // The particles' shear strength is their contact friction, friction_scale tan(phi)
+    // (module docs of `config::particles`): a shoved heap slides on its lowest layer with
+    // it, so their reaction lies near it rather than near tan(phi) W (the pile's).
+    let contact = world.particles.as_ref().unwrap().materials[0].friction;
+    assert!(mean >= contact * weight, "{mean} N against {weight} N of particles (contact mu {contact})");
+    assert!(mean >= 0.25 * mu * weight, "{mean} N against {weight} N of particles");
+}
+
+#[test]
+fn the_blade_receives_what_it_gives_the_particles() {
+    // No damping, no sleeping, no merging: a particle's momentum changes only by gravity and
+    // its contacts. The blade is 0.3 m above the ground and the particles are more than a
+    // contact range apart and high enough not to reach the ground: the blade is all that
+    // touches them, and it cuts no soil.
+    let (mut world, mut pose) = flat_particle_world(&[
+        ("particles.merge", OverrideValue::Bool(false)),
+        ("particles.damping_per_s", OverrideValue::Float(0.0)),
+        ("particles.sleep_speed_m_s", OverrideValue::Float(0.0)),
+    ]);
+    pose.edge[2] = 0.3;
+    let dt = world.scene.dt_s;
+    let p = world.particles.as_mut().unwrap();
+    let (r, solid) = (p.config.radius_m, p.materials[0].solid);
+    for j in 0..15 {
+        for k in 0..3 {
+            let q =
+                [pose.edge[0] + 1.1 * r + 0.01 * k as f64, -0.84 + 0.12 * j as f64, 0.5 + 0.12 * k as f64];
+            p.push(q, [0.0; 3], 0, solid);
+        }
+    }
+    let momentum = |p: &Particles| -> [f64; 3] {
+        let mut s = [0.0; 3];
+        for (i, v) in p.vel.iter().enumerate() {
+            let m = particle_mass(p, i);
+            for (acc, vc) in s.iter_mut().zip(v) {
+                *acc += m * vc;
+            }
+        }
+        s
+    };
+    let mut touched = 0;
+    for step in 0..12 {
+        let p = world.particles.as_ref().unwrap();
+        let before = momentum(p);
+        let gravity_impulse: f64 = (0..p.len()).map(|i| particle_mass(p, i) * GRAVITY * dt).sum();
+        pose.edge[0] += 1.0 * dt;
+        let rep = world.step(pose, [1.0, 0.0, 0.0]);
+        let p = world.particles.as_ref().unwrap();
+        assert!(p.pos.iter().all(|q| q[2] > 2.0 * r), "step {step}: a particle reached the ground");
+        let after = momentum(p);
+        // What the particles received from the blade, from their own motion.
+        let received = [after[0] - before[0], after[1] - before[1], after[2] - before[2] + gravity_impulse];
+        let scale = gravity_impulse + received.iter().map(|v| v.abs()).sum::<f64>();
+        for (c, j) in received.iter().enumerate() {
+            // ... is what the world added to the blade's wrench, times dt (tool on soil: the
+            // force on the blade is its negative), and all of the wrench here.
+            assert!((j - rep.particles.force[c] * dt).abs() <= 1e-9 * scale, "step {step} {c}");
+            assert!((j - rep.wrench.force[c] * dt).abs() <= 1e-9 * scale, "step {step} {c}");
+            assert!((j - p.last.blade_impulse[c]).abs() <= 1e-9 * scale, "step {step} {c}");
+        }
+        assert!(rep.particles.torque.iter().all(|t| t.is_finite()));
+        if received[0] > 1e-6 * scale {
+            touched += 1;
+            // The face shoves them forward: the blade is pushed back, and the contacts above
+            // the edge turn it back about its lateral axis (the top goes back, -y moment
+            // about the edge for a force -x above it).
+            assert!(rep.particles.torque[1] < 0.0, "step {step}: {:?}", rep.particles);
+        }
+    }
+    assert!(touched >= 3, "the blade touched the particles in only {touched} steps");
 }

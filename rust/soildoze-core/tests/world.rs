@@ -1,10 +1,12 @@
 //! The soil world over whole runs: the soil ledger under random blade motion, stability
-//! on stiff and extreme cases, determinism, and scene overrides.
+//! on stiff and extreme cases, determinism, scene overrides, and what shoving the pile
+//! costs the blade.
 mod common;
 
 use soildoze_core::assets;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand};
+use soildoze_core::tool::blade::{BladePose, SLIDE_SPEED};
 use soildoze_core::world::SoilWorld;
 
 fn ov(k: &str, v: OverrideValue) -> (String, OverrideValue) {
@@ -189,5 +191,98 @@ fn every_scene_in_envs_loads_and_steps() {
             rig.run(&RigCommand { depth: 0.1, speed: 0.5, duration: 1.0, blade_angle: None }).unwrap();
         assert!(s.fx.iter().all(|v| v.is_finite()) && s.fx.last().unwrap() > &0.0, "{name}");
         assert!(((after.total() - before.total()) / before.total()).abs() < 1e-9, "{name}");
+    }
+}
+
+/// The FEE-only scene (flat sand at z = 0) with `weight` N of sand spread evenly over the
+/// blade's slices as its pile, and the blade's pose skimming the ground there (d = 0).
+fn skimming_with_pile(weight: f64) -> (SoilWorld, BladePose) {
+    let scene = Scene::load("blade_fee", &[]).unwrap();
+    let mut world = SoilWorld::new(&scene, 0, None).unwrap();
+    let n = world.blade.slices.len();
+    let solid = weight / world.materials[0].solid_unit_weight / n as f64;
+    for k in 0..n {
+        world.pile.add(k, 0, solid);
+    }
+    let pose = BladePose { edge: [1.0, 0.0, 0.0], yaw: 0.0, angle: 80f64.to_radians() };
+    (world, pose)
+}
+
+/// The pile's weight in front of each slice, N.
+fn pile_weights(world: &SoilWorld) -> Vec<f64> {
+    let w_s = world.blade.slice_width();
+    (0..world.blade.slices.len()).map(|k| world.pile_section(k).map_or(0.0, |s| s.weight * w_s)).collect()
+}
+
+#[test]
+fn a_blade_skimming_the_ground_pays_the_piles_sliding_friction() {
+    let (mut world, mut pose) = skimming_with_pile(2500.0);
+    let mu = world.materials[0].tan_loose_friction;
+    let dt = world.scene.dt_s;
+    let speed = 0.5;
+    let mut least = f64::INFINITY;
+    for step in 0..90 {
+        let w: f64 = pile_weights(&world).iter().sum();
+        pose.edge[0] += speed * dt;
+        let r = world.step(pose, [speed, 0.0, 0.0]);
+        let fx = r.wrench.force[0];
+        assert!(world.blade.slices.iter().all(|s| s.diag.depth <= 0.0), "the blade cut at step {step}");
+        assert!(fx >= 0.3 * mu * w, "step {step}: {fx} N against a pile of {w} N (mu {mu})");
+        // At d = 0 the FEE has no wedge: all of the pile slides, and it resists with mu W.
+        assert!((r.pile_drag - mu * w).abs() <= 1e-9 * w, "step {step}: {} vs {}", r.pile_drag, mu * w);
+        assert!(r.wrench.torque.iter().all(|t| t.is_finite()));
+        least = least.min(fx / w);
+    }
+    eprintln!("skimming (d = 0) at {speed} m/s with a 2.5 kN pile: fx >= {least:.3} W (mu {mu:.3})");
+}
+
+#[test]
+fn the_piles_friction_is_zero_at_rest_and_backing_and_never_exceeds_mu_w() {
+    let (mut world, pose) = skimming_with_pile(2500.0);
+    let mu = world.materials[0].tan_loose_friction;
+    // Still: no resistance at all, however much the pile weighs.
+    let r = world.step(pose, [0.0; 3]);
+    assert_eq!(r.pile_drag, 0.0);
+    assert_eq!(r.wrench.force[0], 0.0, "a still blade is pushed or pulled: {:?}", r.wrench);
+    // Creeping forward: part of it, within mu W.
+    let w: f64 = pile_weights(&world).iter().sum();
+    let r = world.step(pose, [0.5 * SLIDE_SPEED, 0.0, 0.0]);
+    assert!(r.pile_drag > 0.0 && r.pile_drag <= mu * w, "{} vs mu W {}", r.pile_drag, mu * w);
+    // Backing: none (the pile stays where it is; it does not pull the blade).
+    let (mut world, pose) = skimming_with_pile(2500.0);
+    let r = world.step(pose, [-0.5, 0.0, 0.0]);
+    assert_eq!(r.pile_drag, 0.0);
+    assert!(r.wrench.force[0] >= 0.0, "the pile pulls a reversing blade: {:?}", r.wrench);
+
+    // Cutting (d > 0): the wedge's Q carries the pile over its top, the rest slides: per
+    // slice the friction is mu (W - Q w), never more than mu W, and the two account for
+    // the pile's weight once.
+    let (mut world, mut pose) = skimming_with_pile(4000.0);
+    pose.edge[2] = -0.1;
+    let dt = world.scene.dt_s;
+    let w_s = world.blade.slice_width();
+    for step in 0..60 {
+        let weights = pile_weights(&world);
+        pose.edge[0] += 0.5 * dt;
+        let r = world.step(pose, [0.5, 0.0, 0.0]);
+        let mut sum = 0.0;
+        for (k, s) in world.blade.slices.iter().enumerate() {
+            let d = &s.diag;
+            assert!(
+                d.pile_drag >= 0.0 && d.pile_drag <= mu * weights[k] * (1.0 + 1e-12),
+                "step {step} slice {k}"
+            );
+            if d.depth > 0.0 {
+                // blade_fee has s_Q = 1: the FEE's Q is the weight over the wedge's top.
+                let expected = mu * (weights[k] - d.surcharge * w_s).max(0.0);
+                assert!(
+                    (d.pile_drag - expected).abs() <= 1e-9 * weights[k].max(1.0),
+                    "step {step} slice {k}"
+                );
+                assert!(d.wedge_top > 0.0 && d.surcharge > 0.0, "step {step} slice {k}: no surcharge");
+            }
+            sum += d.pile_drag;
+        }
+        assert_eq!(r.pile_drag, sum);
     }
 }

@@ -52,6 +52,9 @@ pub struct RigSeries {
     pub fx: Vec<f64>,
     /// Tool force on the soil, up, whole blade, N.
     pub fz: Vec<f64>,
+    /// The pile's sliding friction along travel, whole blade, N: the part of `fx` that is
+    /// not the FEE's (or the particles').
+    pub pile_drag: Vec<f64>,
     /// Mean cut depth `d` over the slices, m (<= 0 out of contact).
     pub depth: Vec<f64>,
     /// Total surcharge on the wedges, `sum Q_k w_k`, N.
@@ -261,6 +264,7 @@ impl BladeRig {
         s.z.push(pose.edge[2]);
         s.fx.push(report.wrench.force[0]);
         s.fz.push(report.wrench.force[2]);
+        s.pile_drag.push(report.pile_drag);
         s.depth.push(slices.iter().map(|k| k.diag.depth).sum::<f64>() / n);
         s.surcharge.push(slices.iter().map(|k| k.diag.surcharge * w_s).sum());
         s.alpha.push(slices.iter().map(|k| k.diag.alpha).sum::<f64>() / n);

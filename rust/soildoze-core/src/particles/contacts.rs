@@ -122,14 +122,24 @@ impl Particles {
     }
 
     /// Pushes the particles out of the blade plate at `b1` (friction against its motion
-    /// since `b0`); returns the impulse-like sum of mass times displacement, kg m.
-    pub(super) fn solve_blade(&mut self, r: f64, b0: &BladeBox, b1: &BladeBox) -> [f64; 3] {
+    /// since `b0`). Adds to `push` the sum of mass times correction, kg m (times 1/h, the
+    /// impulse the blade gives the particles), and to `turn` the moment about `about` of its
+    /// negative (the particles on the blade), each at its contact point on the plate,
+    /// kg m^2. Contacts in particle order: the sums are reproducible.
+    pub(super) fn solve_blade(
+        &mut self,
+        r: f64,
+        b0: &BladeBox,
+        b1: &BladeBox,
+        about: [f64; 3],
+        push: &mut [f64; 3],
+        turn: &mut [f64; 3],
+    ) {
         let (e, up, lat, nrm) = b1.frame();
         let (e0, _, _, nrm0) = b0.frame();
         let half = 0.5 * b1.width;
         let t = b1.thickness;
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-        let mut total = [0.0; 3];
         let blade_move = [e[0] - e0[0], e[1] - e0[1], e[2] - e0[2]];
         for i in 0..self.pos.len() {
             let p = self.pos[i];
@@ -144,12 +154,13 @@ impl Particles {
             let cw = w.clamp(-t, 0.0);
             let (du, dl, dw) = (u - cu, l - cl, w - cw);
             let out2 = du * du + dl * dl + dw * dw;
-            let (dir_local, pen) = if out2 > 1e-24 {
+            // The contact's point on the plate, in its (up, lateral, normal) frame.
+            let (dir_local, pen, at) = if out2 > 1e-24 {
                 let o = out2.sqrt();
                 if o >= r {
                     continue;
                 }
-                ([du / o, dl / o, dw / o], r - o)
+                ([du / o, dl / o, dw / o], r - o, [cu, cl, cw])
             } else {
                 // Centre inside the plate: out through the face it was in front of or
                 // behind at the substep's start.
@@ -157,9 +168,9 @@ impl Particles {
                 let dq = [q[0] - e0[0], q[1] - e0[1], q[2] - e0[2]];
                 let w0 = dot(&dq, &nrm0);
                 if w0 >= -0.5 * t {
-                    ([0.0, 0.0, 1.0], r - w)
+                    ([0.0, 0.0, 1.0], r - w, [cu, cl, 0.0])
                 } else {
-                    ([0.0, 0.0, -1.0], w + t + r)
+                    ([0.0, 0.0, -1.0], w + t + r, [cu, cl, -t])
                 }
             };
             let dir = [
@@ -168,8 +179,8 @@ impl Particles {
                 dir_local[0] * up[2] + dir_local[1] * lat[2] + dir_local[2] * nrm[2],
             ];
             let mut corr = [pen * dir[0], pen * dir[1], pen * dir[2]];
-            // Friction against the blade's own motion (soil-steel ~ the soil's friction).
-            let mu = self.materials[self.material[i] as usize].friction;
+            // Friction against the blade's own motion: the soil-steel friction tan(delta).
+            let mu = self.materials[self.material[i] as usize].tool_friction;
             let q = self.prev[i];
             let rel = [p[0] - q[0] - blade_move[0], p[1] - q[1] - blade_move[1], p[2] - q[2] - blade_move[2]];
             let rn = dot(&rel, &dir);
@@ -182,12 +193,18 @@ impl Particles {
                 }
             }
             let m = self.mass(i);
+            let mut on_blade = [0.0; 3];
             for c in 0..3 {
                 self.pos[i][c] += corr[c];
-                total[c] += m * corr[c];
+                push[c] += m * corr[c];
+                on_blade[c] = -m * corr[c];
             }
+            let arm: [f64; 3] =
+                std::array::from_fn(|c| e[c] + at[0] * up[c] + at[1] * lat[c] + at[2] * nrm[c] - about[c]);
+            turn[0] += arm[1] * on_blade[2] - arm[2] * on_blade[1];
+            turn[1] += arm[2] * on_blade[0] - arm[0] * on_blade[2];
+            turn[2] += arm[0] * on_blade[1] - arm[1] * on_blade[0];
         }
-        total
     }
 }
 

@@ -16,6 +16,14 @@
 //! index order and the neighbour search is a counting sort, so the same inputs give the
 //! same bits. Cost is linear in the number of particles.
 //!
+//! Two-way with the blade: each blade contact's correction of a substep, times the
+//! particle's mass over the substep, is the impulse the blade gives that particle (the
+//! velocity is the motion over the substep). The step sums them, and their moments about
+//! the cutting edge, into [`ParticleReport`]; the world gives the blade the equal and
+//! opposite force, impulse / dt (`SoilWorld::step`), so the blade feels the soil it shoves
+//! (Newton's third law per step). Only the blade contacts count: the ground's friction on
+//! a shoved heap reaches the blade through the particles pressed against it.
+//!
 //! Volume: every particle carries an exact solid volume and a material. Carved solids
 //! wait per slice and material until they make a full particle (`4/3 pi r^3 / packing`
 //! of bulk at the material's loose void ratio); what waits is counted in the ledger, and
@@ -53,6 +61,9 @@ pub struct ParticleMaterial {
     pub void_ratio: f64,
     /// Contact friction coefficient: `friction_scale` tan(phi) at the loose void ratio.
     pub friction: f64,
+    /// Friction coefficient against the blade: tan(delta), the soil-tool friction the FEE
+    /// uses (the scene's override or the material's).
+    pub tool_friction: f64,
     /// Cohesive pull between touching particles as an acceleration, m/s^2 (cohesion at the
     /// loose void ratio over a contact of pi r^2, per particle mass).
     pub cohesion_accel: f64,
@@ -107,7 +118,7 @@ impl BladeBox {
 }
 
 /// What the particles did in one step.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ParticleReport {
     /// Particles spawned.
     pub spawned: usize,
@@ -115,8 +126,31 @@ pub struct ParticleReport {
     pub merged: usize,
     /// Particles that left the domain.
     pub spilled: usize,
-    /// Force of the blade on the particles, world, N (from the blade contacts' impulses).
+    /// Impulse of the blade on the particles over the step, world, N s: the blade
+    /// contacts' corrections times the particles' masses over the substep, summed over
+    /// every pass of every substep. The blade receives its negative (`SoilWorld::step`).
+    pub blade_impulse: [f64; 3],
+    /// Angular impulse, about the cutting edge's centre at the step's end, of the
+    /// particles' force on the blade, world, N m s (each contact at its point on the plate).
+    pub blade_moment: [f64; 3],
+    /// Mean force of the blade on the particles, world, N: `blade_impulse / dt`.
     pub blade_force: [f64; 3],
+    /// The cells of the grid that changed (merges).
+    pub changed: CellRect,
+}
+
+impl Default for ParticleReport {
+    fn default() -> Self {
+        Self {
+            spawned: 0,
+            merged: 0,
+            spilled: 0,
+            blade_impulse: [0.0; 3],
+            blade_moment: [0.0; 3],
+            blade_force: [0.0; 3],
+            changed: CellRect::EMPTY,
+        }
+    }
 }
 
 /// The particle system.
@@ -190,6 +224,7 @@ impl Particles {
                     solid,
                     void_ratio: e,
                     friction: config.friction_scale * props.friction_angle.tan(),
+                    tool_friction: m.tool_friction_angle.tan(),
                     cohesion_accel: props.cohesion * std::f64::consts::PI * r * r / mass,
                     unit_weight: m.solid_unit_weight,
                 }
@@ -271,16 +306,19 @@ impl Particles {
     /// One physics step of `dt` s: the particles move against the grid and the blade
     /// (from `blade_from` to `blade_to` over the step), then the ones at rest on the grid
     /// merge into it, the ones off its domain spill, and the count is brought to the
-    /// limit. Returns the cells of the grid that changed.
+    /// limit. Returns what it did (also kept in `last`): the cells of the grid that changed
+    /// and the blade's impulse on the particles, which the blade must receive back.
     pub fn step(
         &mut self,
         grid: &mut Grid,
         blade_from: Option<&BladeBox>,
         blade_to: Option<&BladeBox>,
         dt: f64,
-    ) -> CellRect {
+    ) -> ParticleReport {
         let mut report =
             ParticleReport { spawned: std::mem::take(&mut self.spawned_now), ..Default::default() };
+        // Moments are taken about one point for the whole step, the edge where it ends.
+        let about = blade_to.map_or([0.0; 3], |b| b.pose.edge);
         if !self.pos.is_empty() {
             let subs = self.config.substeps;
             let h = dt / subs as f64;
@@ -293,18 +331,20 @@ impl Particles {
                     (None, Some(b)) => Some((*b, *b)),
                     _ => None,
                 };
-                self.substep(grid, blades.as_ref(), h, &mut report);
+                self.substep(grid, blades.as_ref(), about, h, &mut report);
             }
         }
-        let changed = self.merge_and_spill(grid, dt, &mut report);
+        report.blade_force = report.blade_impulse.map(|j| j / dt);
+        report.changed = self.merge_and_spill(grid, dt, &mut report);
         self.last = report;
-        changed
+        report
     }
 
     fn substep(
         &mut self,
         grid: &Grid,
         blades: Option<&(BladeBox, BladeBox)>,
+        about: [f64; 3],
         h: f64,
         report: &mut ParticleReport,
     ) {
@@ -339,7 +379,11 @@ impl Particles {
         }
         let iters = cfg.iterations;
         let stab = STABILISING_PASSES;
-        let mut blade_impulse = [0.0; 3];
+        // Mass times displacement of the blade's contacts, and its moment: over h, the
+        // impulse the blade gives the particles (a correction moves the substep's end, so
+        // it adds corr / h to the velocity taken from the motion).
+        let mut blade_push = [0.0; 3];
+        let mut blade_turn = [0.0; 3];
         for it in 0..stab + iters {
             // The first passes stabilise: they move the start positions too, so removing
             // an overlap adds no velocity.
@@ -348,10 +392,7 @@ impl Particles {
             self.solve_ground(r, stabilise);
             if !stabilise {
                 if let Some((b0, b1)) = blades {
-                    let imp = self.solve_blade(r, b0, b1);
-                    for c in 0..3 {
-                        blade_impulse[c] += imp[c];
-                    }
+                    self.solve_blade(r, b0, b1, about, &mut blade_push, &mut blade_turn);
                 }
             }
         }
@@ -376,10 +417,9 @@ impl Particles {
             }
             self.vel[i] = v;
         }
-        let steps = self.config.substeps as f64;
         for c in 0..3 {
-            // The substep's impulse (mass times displacement over h) over the whole step.
-            report.blade_force[c] += blade_impulse[c] / (h * h * steps);
+            report.blade_impulse[c] += blade_push[c] / h;
+            report.blade_moment[c] += blade_turn[c] / h;
         }
     }
 }

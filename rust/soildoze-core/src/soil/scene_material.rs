@@ -21,6 +21,9 @@ pub struct SceneMaterial {
     pub tan_repose: f64,
     /// Void ratio of loose (moved) soil: the material's loosest, `e_max`.
     pub loose_void_ratio: f64,
+    /// tan(friction angle) of the loose soil (at `loose_void_ratio`): the sliding friction
+    /// of a pushed pile on the ground (`tool::pile`).
+    pub tan_loose_friction: f64,
     /// Weight per solid volume, water included: `rho_p (1 + w) g`, N/m^3.
     pub solid_unit_weight: f64,
 }
@@ -53,6 +56,7 @@ impl SceneMaterial {
                 .to_radians(),
             tan_repose: material.erosion.angle_of_repose_deg.to_radians().tan(),
             loose_void_ratio: d.void_ratio_max,
+            tan_loose_friction: material.properties(d.void_ratio_max).friction_angle.tan(),
             solid_unit_weight: d.particle_density_kg_m3 * (1.0 + d.water_content) * GRAVITY,
             heuristics: h,
             material,

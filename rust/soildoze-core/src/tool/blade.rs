@@ -1,7 +1,13 @@
 //! The flat blade and its FEE forces (docs/design.md, step 3): the blade is cut into slices
 //! across its width; per slice the profile ahead is sampled from the grid and fitted
 //! (alpha, rho, d), the surcharge `Q` taken from the pile, the FEE evaluated with the
-//! material's heuristics and filtered; the slices sum to one wrench.
+//! material's heuristics and filtered; the pile beyond the wedge's top adds its sliding
+//! friction against the blade's advance (`tool::pile`); the slices sum to one wrench.
+//!
+//! The pile's friction is a Coulomb friction regularised over the first [`SLIDE_SPEED`] of
+//! forward speed: `mu W_beyond min(1, v / SLIDE_SPEED)` for `v > 0` along the heading, 0
+//! at rest and backing. It is not filtered or held by keep-alive (those belong to the FEE):
+//! it follows the pile and the speed of this step.
 
 use crate::soil::fee::{fee_at, fee_wedge, moving_wedge, FeeInput, ForceFilter, SEED_WEDGE_MIN_FRICTION};
 use crate::soil::SceneMaterial;
@@ -64,6 +70,12 @@ pub struct SliceDiag {
     pub delta: f64,
     /// See `delta`.
     pub adhesion: f64,
+    /// Length of the FEE wedge's top `L1` ahead of the edge, m (0 without a wedge): where
+    /// the surcharge ends and the sliding pile begins.
+    pub wedge_top: f64,
+    /// The pile's sliding friction on this slice this step, N along travel (tool on soil),
+    /// in `[0, mu W_beyond]`.
+    pub pile_drag: f64,
 }
 
 /// Per-slice state: the force filter and the last force (for sampling and keep-alive).
@@ -114,6 +126,12 @@ pub struct FeeSampling {
 /// the soil (0.5 s at the default dt of 1/60 s), then lets it fade through the filter: a
 /// force held while the edge hovers within the separation limit must not outlive the cut.
 pub const KEEP_ALIVE_MAX_STEPS: u64 = 30;
+
+/// Forward speed from which a shoved pile resists with all of its sliding friction, m/s.
+/// Below it the friction ramps from 0 at rest: a carrier the pile stalls then settles at a
+/// creep below this speed instead of alternating between a step that sees the friction
+/// (moving) and one that does not (stopped). 1 cm/s is far below any lane speed.
+pub const SLIDE_SPEED: f64 = 0.01;
 
 /// The soil's wrench on the blade.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -208,7 +226,9 @@ impl Blade {
 
     /// The soil's forces for the blade at `pose` moving at `velocity` (world, m/s), from
     /// the grid ahead, the surcharge of the pile (or of the particles, when there are
-    /// particles) and the materials.
+    /// particles) and the materials: per slice the FEE and the sliding friction of the
+    /// loose soil beyond the wedge's top ([`Surcharge::sliding`]; none for particles, which
+    /// push on the blade through their contacts).
     #[allow(clippy::too_many_arguments)]
     pub fn soil_forces(
         &mut self,
@@ -255,6 +275,26 @@ impl Blade {
             wrench.torque[0] += r[1] * fb[2] - r[2] * fb[1];
             wrench.torque[1] += r[2] * fb[0] - r[0] * fb[2];
             wrench.torque[2] += r[0] * fb[1] - r[1] * fb[0];
+            // The pile beyond the wedge's top, shoved along the ground: its friction resists
+            // forward motion only (dissipative, never a pull), at most mu W_beyond.
+            let slide = surcharge.sliding(k, self.slices[k].diag.wedge_top);
+            let drag = slide.resistance * w_s * (v_cut[0] / SLIDE_SPEED).clamp(0.0, 1.0);
+            self.slices[k].diag.pile_drag = drag;
+            if drag > 0.0 {
+                let push = [drag * f[0], drag * f[1], 0.0];
+                for (acc, v) in wrench.force.iter_mut().zip(push) {
+                    *acc += v;
+                }
+                // It bears on the face a third of the pile's height above the ground the
+                // pile stands on, within the face.
+                let height = d + slide.height / 3.0;
+                let up = (height / pose.angle.sin().max(1e-6)).min(self.height);
+                let r = [o * lat[0] + up * face[0], o * lat[1] + up * face[1], up * face[2]];
+                let fb = [-push[0], -push[1], 0.0];
+                wrench.torque[0] += r[1] * fb[2] - r[2] * fb[1];
+                wrench.torque[1] += r[2] * fb[0] - r[0] * fb[2];
+                wrench.torque[2] += r[0] * fb[1] - r[1] * fb[0];
+            }
         }
         wrench
     }
@@ -351,6 +391,8 @@ impl Blade {
             ],
             delta: input.tool_friction_angle,
             adhesion: input.adhesion,
+            wedge_top: l1,
+            pile_drag: 0.0,
         };
     }
 }

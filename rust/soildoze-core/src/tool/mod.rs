@@ -6,4 +6,4 @@ pub mod surcharge;
 
 pub use blade::{Blade, BladePose, BladeWrench, SliceState};
 pub use pile::{Pile, PileSection};
-pub use surcharge::{PileSurcharge, Surcharge};
+pub use surcharge::{PileSurcharge, Sliding, Surcharge};

@@ -1,11 +1,33 @@
 //! The surcharge pile in front of a blade when the scene has no particles: per slice, the
 //! solid volume of each material the blade carved. It rides with the blade, loads the FEE
-//! wedge (`Q`), evens out between slices, spills over the top and ends, and is left on the
-//! ground when the blade lifts.
+//! wedge (`Q`), slides on the ground as the blade shoves it, evens out between slices,
+//! spills over the top and ends, and is left on the ground when the blade lifts.
 //!
 //! Its cross-section in front of a slice is taken as a triangle leaning on the blade with
 //! its free side at the angle of repose: a bulk section `A` stands `h = sqrt(2 A tan
 //! theta)` high and reaches `b = h / tan theta` ahead.
+//!
+//! What pushing it costs. The pile's weight `W` in front of a slice splits in two at the
+//! FEE wedge's top `L1 = d (cot rho + cot beta)` ahead of the edge:
+//! - the part over the wedge's top is the wedge's surcharge `Q` ([`section_over`]); the
+//!   FEE's `Q N_Q` term already carries it (it rides up the failure plane with the wedge);
+//! - the rest, beyond `L1` (all of it at `d <= 0`, when there is no wedge), lies on ground
+//!   that does not fail and is shoved along it: it resists with its sliding friction,
+//!   `mu W_beyond` ([`PileSection::sliding_resistance`]), and the two add up to no more
+//!   than the pile's weight, so nothing is counted twice.
+//!
+//! `mu` is tan(phi) of the loose soil at its loose void ratio ([`SceneMaterial::tan_loose_friction`]),
+//! weight-averaged over the pile's materials, not tan of the angle of repose: the pile's
+//! base slides in its own loose soil, so Mohr-Coulomb friction at the pile's state is the
+//! shear law on that surface (the one the particles' contacts and the FEE use), while the
+//! repose angle is a free-surface property that folds in cohesion and clod interlock (clay:
+//! repose 40 deg, loose phi 18 deg; for sand the two are 33 and 31 deg). The base's cohesion
+//! is left out (the pile slides on a surface it has already sheared), and so is the slope's
+//! share of the weight: on a slope this is the flat-ground friction, never a pull.
+//!
+//! The blade applies it ([`crate::tool::Blade::soil_forces`]) as a dissipative friction:
+//! along the blade's heading, only against forward motion (zero when the blade is still or
+//! reversing), never more than `mu W_beyond`, never pulling.
 
 use crate::soil::SceneMaterial;
 
@@ -18,10 +40,29 @@ pub struct PileSection {
     pub weight: f64,
     /// Solid-weighted mean tan(angle of repose).
     pub tan_repose: f64,
+    /// Weight-weighted mean sliding friction `mu`: tan(phi) of the loose soil.
+    pub friction: f64,
     /// Height against the blade, m ([`section_shape`]).
     pub height: f64,
     /// Reach ahead of the blade, m.
     pub reach: f64,
+}
+
+impl PileSection {
+    /// The weight per unit width, N/m, over the first `l1` m ahead of the edge (the FEE
+    /// wedge's top): the surcharge `Q` before `s_Q`; 0 for `l1 <= 0`.
+    pub fn weight_over(&self, l1: f64) -> f64 {
+        if !(l1 > 0.0) || self.area <= 0.0 {
+            return 0.0;
+        }
+        self.weight * section_over(self.height, self.reach, l1) / self.area
+    }
+
+    /// The most the pile beyond `l1` m ahead of the edge resists the blade's advance with,
+    /// N per m of width: its sliding friction on the ground, `mu (W - Q)` (module docs).
+    pub fn sliding_resistance(&self, l1: f64) -> f64 {
+        self.friction * (self.weight - self.weight_over(l1)).max(0.0)
+    }
 }
 
 /// Per-slice, per-material solid volumes, m^3.
@@ -75,16 +116,19 @@ impl Pile {
         if total <= 0.0 {
             return None;
         }
-        let (mut area, mut weight, mut tan) = (0.0, 0.0, 0.0);
+        let (mut area, mut weight, mut tan, mut mu_w) = (0.0, 0.0, 0.0, 0.0);
         for (m, &s) in solids.iter().enumerate() {
             let mat = &materials[m];
+            let w = s * mat.solid_unit_weight / slice_width;
             area += s * (1.0 + mat.loose_void_ratio) / slice_width;
-            weight += s * mat.solid_unit_weight / slice_width;
+            weight += w;
             tan += s * mat.tan_repose;
+            mu_w += w * mat.tan_loose_friction;
         }
         let tan_repose = tan / total;
         let (height, reach) = section_shape(area, tan_repose);
-        Some(PileSection { area, weight, tan_repose, height, reach })
+        let friction = if weight > 0.0 { mu_w / weight } else { 0.0 };
+        Some(PileSection { area, weight, tan_repose, friction, height, reach })
     }
 
     /// Total solid volume of the pile, m^3 (its share of the soil ledger).
@@ -162,6 +206,30 @@ mod tests {
         p.take_fraction(2, 1.0, |_, s| taken += s);
         assert_eq!(p.slice_total(2), 0.0);
         assert!((p.total() + taken - total).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_wedges_surcharge_and_the_sliding_pile_share_the_weight_once() {
+        let s = PileSection {
+            area: 0.1,
+            weight: 2000.0,
+            tan_repose: 0.65,
+            friction: 0.6,
+            height: 0.0,
+            reach: 0.0,
+        };
+        let (height, reach) = section_shape(s.area, s.tan_repose);
+        let s = PileSection { height, reach, ..s };
+        // No wedge: all of it slides; a wedge longer than the pile: none of it does.
+        assert_eq!(s.sliding_resistance(0.0), 0.6 * 2000.0);
+        assert_eq!(s.sliding_resistance(-1.0), 0.6 * 2000.0);
+        assert!(s.sliding_resistance(2.0 * reach).abs() < 1e-9);
+        for l1 in [0.05, 0.1, 0.3, 0.5 * reach] {
+            let q = s.weight_over(l1);
+            assert!(q > 0.0 && q < s.weight);
+            assert!((q + s.sliding_resistance(l1) / s.friction - s.weight).abs() < 1e-9, "{l1}");
+            assert!(s.sliding_resistance(l1) <= s.friction * s.weight);
+        }
     }
 
     #[test]
