@@ -7,6 +7,7 @@ use soildoze_core::assets;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand};
 use soildoze_core::tool::blade::{BladePose, SLIDE_SPEED};
+use soildoze_core::vehicle::{Carrier, PointMass};
 use soildoze_core::world::SoilWorld;
 
 fn ov(k: &str, v: OverrideValue) -> (String, OverrideValue) {
@@ -253,6 +254,13 @@ fn the_piles_friction_is_zero_at_rest_and_backing_and_never_exceeds_mu_w() {
     let r = world.step(pose, [-0.5, 0.0, 0.0]);
     assert_eq!(r.pile_drag, 0.0);
     assert!(r.wrench.force[0] >= 0.0, "the pile pulls a reversing blade: {:?}", r.wrench);
+    // Lifted above the pile's top: the blade no longer holds it.
+    let (mut world, mut pose) = skimming_with_pile(2500.0);
+    let top =
+        (0..world.blade.slices.len()).map(|k| world.pile_section(k).unwrap().height).fold(0.0, f64::max);
+    pose.edge[2] = top + 0.05;
+    let r = world.step(pose, [0.5, 0.0, 0.0]);
+    assert_eq!(r.pile_drag, 0.0, "a blade {} m above the ground", pose.edge[2]);
 
     // Cutting (d > 0): the wedge's Q carries the pile over its top, the rest slides: per
     // slice the friction is mu (W - Q w), never more than mu W, and the two account for
@@ -285,4 +293,33 @@ fn the_piles_friction_is_zero_at_rest_and_backing_and_never_exceeds_mu_w() {
         }
         assert_eq!(r.pile_drag, sum);
     }
+}
+
+#[test]
+fn the_point_mass_feels_the_pile_through_its_wrench() {
+    // A 4-tonne point mass skimming flat sand (d = 0) with a 6 kN pile ahead (mu W = 3.6
+    // kN): a drawbar pull of 2 kN cannot shove it (the machine stalls and creeps no faster
+    // than SLIDE_SPEED), 8 kN can (it keeps the lane speed).
+    let task_scene = Scene::load("soildoze_blade_v0", &[]).unwrap();
+    let run = |pull: f64| {
+        let (mut world, pose) = skimming_with_pile(6000.0);
+        let mut task = task_scene.task.clone().unwrap();
+        task.max_drawbar_pull_n = pull;
+        // Slow enough to stop before the ends' windrows drain the pile.
+        task.speed_m_s = 0.2;
+        let scene = world.scene.clone();
+        let mut carrier = PointMass::new(&scene, &task, pose.edge);
+        let mut speeds = Vec::new();
+        for _ in 0..240 {
+            let f = carrier.step(&mut world, 0.0, 0.0);
+            assert!(f.iter().all(|v| v.is_finite()));
+            speeds.push(carrier.speed());
+        }
+        (speeds[120..].iter().sum::<f64>() / 120.0, task.speed_m_s)
+    };
+    let (stalled, _) = run(2000.0);
+    assert!(stalled < SLIDE_SPEED, "a 2 kN pull shoves a 6 kN pile at {stalled} m/s");
+    let (moving, lane) = run(8000.0);
+    eprintln!("point mass, 6 kN pile: 2 kN pull {stalled:.4} m/s, 8 kN pull {moving:.3} m/s (lane {lane})");
+    assert!((moving - lane).abs() < 1e-9, "an 8 kN pull moves at {moving} m/s, the lane at {lane}");
 }

@@ -277,8 +277,12 @@ impl Blade {
             wrench.torque[2] += r[0] * fb[1] - r[1] * fb[0];
             // The pile beyond the wedge's top, shoved along the ground: its friction resists
             // forward motion only (dissipative, never a pull), at most mu W_beyond.
+            // An edge above the pile's top no longer holds it (the world leaves it on the
+            // ground then).
             let slide = surcharge.sliding(k, self.slices[k].diag.wedge_top);
-            let drag = slide.resistance * w_s * (v_cut[0] / SLIDE_SPEED).clamp(0.0, 1.0);
+            let held = self.slices[k].diag.depth >= -slide.height;
+            let advance = if held { (v_cut[0] / SLIDE_SPEED).clamp(0.0, 1.0) } else { 0.0 };
+            let drag = slide.resistance * w_s * advance;
             self.slices[k].diag.pile_drag = drag;
             if drag > 0.0 {
                 let push = [drag * f[0], drag * f[1], 0.0];
