@@ -23,7 +23,10 @@ def test_fee_scene_force_matches_the_analytic_fee(soil, depth):
     run = rig.run(depth=depth, speed=speed, duration=1.2)
     m = _first_half_metre(run)
     expected = float(soildoze.fee(**rig.fee_inputs(depth, speed=speed))["fx"]) * rig.blade_width
-    assert run["fx"][m].mean() == pytest.approx(expected, rel=0.02)
+    # The carved pile beyond the wedge slides on the ground: that drag is not the FEE's.
+    fee_fx = run["fx"] - run["pile_drag"]
+    assert fee_fx[m].mean() == pytest.approx(expected, rel=0.02)
+    assert np.all(run["pile_drag"] >= 0.0) and run["pile_drag"][m][-1] > 0.0
     np.testing.assert_allclose(run["depth"][m], depth, atol=1e-9)
     np.testing.assert_allclose(run["alpha"][m], 0.0, atol=1e-9)
 
@@ -40,7 +43,8 @@ def test_fee_scene_with_its_pile_matches_the_fee_of_that_surcharge(soil, depth):
     inputs = rig.fee_inputs(depth, speed=speed)
     inputs["surcharge"] = run["surcharge"][m] / rig.blade_width
     expected = soildoze.fee(**inputs)["fx"].mean() * rig.blade_width
-    assert run["fx"][m].mean() == pytest.approx(expected, rel=0.02)
+    fee_fx = run["fx"] - run["pile_drag"]
+    assert fee_fx[m].mean() == pytest.approx(expected, rel=0.02)
     assert run["surcharge"][m][-1] > 0.0
 
 

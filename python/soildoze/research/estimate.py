@@ -228,7 +228,17 @@ def predict(
     fx = np.where(g["depth"] > 0, out["fx"], 0.0)
     fz = np.where(g["depth"] > 0, out["fz"] + reaction, 0.0)
     wid = width if w.width is None else w.width
-    return _filtered(fx, w.force_filter) * wid, _filtered(fz, w.force_filter) * wid
+    # The pile beyond the wedge's top slides on the ground (unfiltered, whole blade): the
+    # simulator's own record with the true geometry, as Q is; with a sensed one, the seen
+    # pile's weight beyond the wedge times tan(phi) of the fit (the loose soil's is not a
+    # parameter here), while the blade advances.
+    if geometry == "true":
+        drag = w.true.get("pile_drag", np.zeros_like(fx))
+    else:
+        seen = np.full_like(l1, np.inf)
+        whole = kappa * gamma * _pile_area(w.sensed["pile_x"], w.sensed["pile_h"], seen)
+        drag = np.where(w.vx > 0, np.tan(phi) * np.maximum(whole - q, 0.0) * wid, 0.0)
+    return _filtered(fx, w.force_filter) * wid + drag, _filtered(fz, w.force_filter) * wid
 
 
 def _filtered(x: NDArray[np.float64], a: float = FORCE_FILTER) -> NDArray[np.float64]:
@@ -348,7 +358,10 @@ def windows(manifest: dict[str, Any], tables: list[Any], length: int = 120,
                 sensed_local={"depth": local["depth"][s], "alpha": local["alpha"][s],
                               "rho": local["rho"][s]},
                 true={"depth": col["true_depth"][s], "alpha": col["true_alpha"][s],
-                      "rho": col["true_rho"][s], "surcharge": col["true_surcharge"][s] / width},
+                      "rho": col["true_rho"][s], "surcharge": col["true_surcharge"][s] / width,
+                      # Datasets written before the pile's sliding drag have none.
+                      "pile_drag": col["true_pile_drag"][s] if "true_pile_drag" in col
+                      else np.zeros(len(s))},
                 truth=truth,
             ))
     return out

@@ -138,7 +138,9 @@ def measure(knob: str, value: Any, duration_s: float) -> Row:
         run = fee_rig.run(depth=DEPTH_M, speed=SPEED_M_S, duration=min(duration_s, 1.2))
         first = (run["x"] - run["x"][0]) <= 0.5
         analytic = float(soildoze.fee(**fee_rig.fee_inputs(DEPTH_M, speed=SPEED_M_S))["fx"])
-        fee_err = abs(run["fx"][first].mean() / (analytic * fee_rig.blade_width) - 1.0)
+        # The FEE's part of the force: the carved pile's sliding drag is not the FEE's.
+        fee_fx = run["fx"] - run["pile_drag"]
+        fee_err = abs(fee_fx[first].mean() / (analytic * fee_rig.blade_width) - 1.0)
         ledgers.append(_ledger_error(run))
     rig, full, wall = timed_run(knob, value, duration_s)
     ledgers.append(_ledger_error(full))

@@ -143,6 +143,7 @@ class BladeRigSource:
                     "rho", "term_gamma", "term_c", "term_q", "term_ca", "singular"):
             cols[f"true_{key}"] = run[key]
         cols["true_pile_solid_m3"] = run["pile_solid_m3"]
+        cols["true_pile_drag"] = run["pile_drag"]
         material = {k: float(held[k]) for k in ("friction_angle", "cohesion", "unit_weight",
                                                  "tool_friction_angle", "adhesion")}
         meta = {"soil_draw": draw.as_dict(), "terrain_seed": terrain_seed,

@@ -141,6 +141,7 @@ fn series_dict<'py>(
             ("z", s.z),
             ("fx", s.fx),
             ("fz", s.fz),
+            ("pile_drag", s.pile_drag),
             ("depth", s.depth),
             ("surcharge", s.surcharge),
             ("alpha", s.alpha),
