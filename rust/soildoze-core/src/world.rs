@@ -9,7 +9,7 @@ use crate::particles::{BladeBox, Particles};
 use crate::rng::Rng;
 use crate::soil::{SceneMaterial, SoilMaterial};
 use crate::terrain::compaction::{compact_cell, CompactionModel};
-use crate::terrain::erosion::{Erosion, ErosionParams};
+use crate::terrain::erosion::{Erosion, ErosionMaterial, ErosionParams, NEIGHBOURS};
 use crate::terrain::grid::{CellRect, Grid, Layer};
 use crate::terrain::procgen;
 use crate::terrain::profile::ProfileSampling;
@@ -70,12 +70,10 @@ pub struct SoilWorld {
     /// The blade's surcharge pile.
     pub pile: Pile,
     spilled: f64,
-    erosion: Option<(Erosion, ErosionParams, Vec<f64>, Vec<f64>)>,
+    /// The erosion solver (it keeps the cells to visit: those next to whatever changed)
+    /// and its parameters.
+    erosion: Option<(Erosion, ErosionParams)>,
     compaction: Option<(Vec<CompactionModel>, Vec<SoilMaterial>)>,
-    /// Tiles of `TILE` x `TILE` cells whose slopes may exceed repose: where erosion looks
-    /// next step. Tiles rather than one bounding box, so two windrows far apart do not make
-    /// erosion sweep the flat trench between them.
-    dirty_tiles: Vec<bool>,
     prev_pose: Option<BladePose>,
     /// Soil particles, when the scene has them.
     pub particles: Option<Particles>,
@@ -163,9 +161,9 @@ impl SoilWorld {
         let blade = Blade::new(width, height, thickness, b.slices, sampling, materials[0].heuristics.filter);
         let erosion = scene.erosion.as_ref().map(|e| {
             let params = ErosionParams::new(e.max_iterations, e.rate).expect("validated by the scene");
-            let tans = materials.iter().map(|m| m.tan_repose).collect();
-            let loose = materials.iter().map(|m| m.loose_void_ratio).collect();
-            (Erosion::new(nx, ny), params, tans, loose)
+            // Material k is stratum k: its undisturbed soil is at that stratum's void ratio.
+            let mats = materials.iter().zip(&strata).map(|(m, s)| ErosionMaterial::new(&m.material, s.2));
+            (Erosion::new(nx, ny, mats.collect()), params)
         });
         let compaction = scene.compaction.as_ref().map(|_| {
             let mats: Vec<SoilMaterial> = materials.iter().map(|m| m.material.clone()).collect();
@@ -183,7 +181,6 @@ impl SoilWorld {
             spilled: 0.0,
             erosion,
             compaction,
-            dirty_tiles: vec![false; nx.div_ceil(TILE) * ny.div_ceil(TILE)],
             prev_pose: None,
         })
     }
@@ -236,38 +233,26 @@ impl SoilWorld {
             self.mark_dirty(changed);
         }
         self.move_pile(&pose, travel, velocity);
-        if self.erosion.is_some() {
-            // The blade's face holds the soil ahead of its edge and the plate the trench
-            // under it: no slumping across the blade.
-            let held = self.footprint_cells_band(
+        // The blade's face holds the soil ahead of its edge and the plate the trench under
+        // it: no slumping across the blade.
+        let held = match self.erosion {
+            Some(_) => self.footprint_cells_band(
                 &pose,
                 self.blade.thickness + self.grid.cell_size(),
                 self.grid.cell_size(),
-            );
-            let (erosion, params, tans, loose) = self.erosion.as_mut().expect("checked");
+            ),
+            None => Vec::new(),
+        };
+        if let Some((erosion, params)) = &mut self.erosion {
             for &(i, _) in &held {
                 erosion.held_mut()[i] = true;
             }
-            // Tiles in index order, each relaxed with a one-cell margin: a fixed order, so the
-            // result is reproducible.
-            let (nx, ny) = (self.grid.nx(), self.grid.ny());
-            let tx = nx.div_ceil(TILE);
-            let tiles: Vec<usize> = (0..self.dirty_tiles.len()).filter(|&t| self.dirty_tiles[t]).collect();
-            self.dirty_tiles.fill(false);
-            let mut changed = Vec::with_capacity(tiles.len());
-            for t in tiles {
-                let (ix0, iy0) = ((t % tx) * TILE, (t / tx) * TILE);
-                let tile = CellRect { ix0, ix1: (ix0 + TILE).min(nx), iy0, iy1: (iy0 + TILE).min(ny) };
-                changed.push(erosion.step(&mut self.grid, tans, loose, tile.grown(1, nx, ny), params));
-            }
+            // The solver visits the cells marked since the last step (and what their slides
+            // touch) in the order they were marked: reproducible.
+            erosion.step(&mut self.grid, params);
             for &(i, _) in &held {
                 erosion.held_mut()[i] = false;
             }
-            for r in changed {
-                self.mark_dirty(r);
-            }
-        } else if !self.dirty_tiles.is_empty() {
-            self.dirty_tiles.fill(false);
         }
         if let Some((models, mats)) = &self.compaction {
             // The blade's downward push on the soil bears on the strip under its edge.
@@ -360,39 +345,36 @@ impl SoilWorld {
         carved
     }
 
-    /// Marks the tiles that `rect` (grown by one cell) overlaps for erosion next step.
+    /// Queues the cells of `rect` and their neighbours for erosion's next step.
     fn mark_dirty(&mut self, rect: CellRect) {
-        if rect.is_empty() || self.erosion.is_none() {
-            return;
-        }
-        let r = rect.grown(1, self.grid.nx(), self.grid.ny());
-        let tx = self.grid.nx().div_ceil(TILE);
-        for ty in r.iy0 / TILE..=(r.iy1 - 1) / TILE {
-            for tx_i in r.ix0 / TILE..=(r.ix1 - 1) / TILE {
-                self.dirty_tiles[ty * tx + tx_i] = true;
+        if let Some((erosion, _)) = &mut self.erosion {
+            if !rect.is_empty() {
+                erosion.mark(rect.grown(1, self.grid.nx(), self.grid.ny()));
             }
         }
     }
 
-    /// True when cell `i` differs from a 4-neighbour by more than the gentlest repose
-    /// slope allows over one cell. Neighbours ahead of the blade's edge do not count: the
-    /// face holds that soil.
+    /// True when cell `i` differs from one of its 8 neighbours by more than the gentlest
+    /// slope any soil stands at allows over their distance (1 or sqrt 2 cells), as erosion
+    /// judges them. Neighbours ahead of the blade's edge do not count: the face holds that
+    /// soil.
     fn steep_next_to(&self, i: usize, pose: &BladePose) -> bool {
-        let (nx, ny) = (self.grid.nx(), self.grid.ny());
-        let limit =
-            self.grid.cell_size() * self.materials.iter().map(|m| m.tan_repose).fold(f64::INFINITY, f64::min);
+        let Some((erosion, _)) = &self.erosion else { return false };
+        let (nx, ny) = (self.grid.nx() as isize, self.grid.ny() as isize);
+        let rise = self.grid.cell_size() * erosion.gentlest_tan();
         let h = self.grid.height(i);
-        let (ix, iy) = (i % nx, i / nx);
+        let (ix, iy) = ((i % self.grid.nx()) as isize, (i / self.grid.nx()) as isize);
         let f = pose.forward();
-        let steep = |j: usize| {
-            let [cx, cy] = self.grid.cell_center(j % nx, j / nx);
+        NEIGHBOURS.iter().any(|&(dx, dy, dist)| {
+            let (x, y) = (ix + dx, iy + dy);
+            if x < 0 || y < 0 || x >= nx || y >= ny {
+                return false;
+            }
+            let j = self.grid.index(x as usize, y as usize);
+            let [cx, cy] = self.grid.cell_center(x as usize, y as usize);
             let ahead = (cx - pose.edge[0]) * f[0] + (cy - pose.edge[1]) * f[1] > 0.0;
-            !ahead && (self.grid.height(j) - h).abs() > limit
-        };
-        (ix > 0 && steep(i - 1))
-            || (ix + 1 < nx && steep(i + 1))
-            || (iy > 0 && steep(i - nx))
-            || (iy + 1 < ny && steep(i + nx))
+            !ahead && (self.grid.height(j) - h).abs() > dist * rise
+        })
     }
 
     /// The pile's section in front of slice `k`, `None` when it holds no soil.
@@ -599,6 +581,3 @@ impl SoilWorld {
         p
     }
 }
-
-/// Side of the square tiles erosion tracks, cells.
-const TILE: usize = 8;

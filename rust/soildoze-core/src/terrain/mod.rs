@@ -8,5 +8,5 @@ pub mod procgen;
 pub mod profile;
 
 pub use compaction::{compact_cell, elastic_settlement, CompactionModel};
-pub use erosion::{Erosion, ErosionParams};
+pub use erosion::{Erosion, ErosionMaterial, ErosionParams};
 pub use grid::{CellRect, Grid, Layer};
