@@ -2,7 +2,8 @@
 //!
 //! `cargo bench -p soildoze-core --bench blade_step`. Prints the default-physics scene
 //! (erosion and compaction on) beside the FEE-only scene (neither) and with each subsystem
-//! alone, all measured in the same run; one core.
+//! alone, all measured in the same run; one core. The last two lines put the steps with
+//! erosion beside the same steps without it.
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -38,13 +39,22 @@ fn per_step_us(label: &str, scene: &str, overrides: &[(String, OverrideValue)]) 
 fn main() {
     let ov = |k: &str, v: bool| vec![(k.to_owned(), OverrideValue::Bool(v))];
     println!("2 m blade, 10 slices, 0.15 m cut at 0.5 m/s, 0.05 m cells, dt = 1/60 s (best of 5)");
-    per_step_us("blade_default: erosion + compaction", "blade_default", &[]);
-    per_step_us("blade_default, erosion only", "blade_default", &ov("compaction", false));
-    per_step_us("blade_default, compaction only", "blade_default", &ov("erosion", false));
-    per_step_us(
+    let both = per_step_us("blade_default: erosion + compaction", "blade_default", &[]);
+    let erosion = per_step_us("blade_default, erosion only", "blade_default", &ov("compaction", false));
+    let compaction = per_step_us("blade_default, compaction only", "blade_default", &ov("erosion", false));
+    let neither = per_step_us(
         "blade_default, neither",
         "blade_default",
         &[("erosion".into(), OverrideValue::Bool(false)), ("compaction".into(), OverrideValue::Bool(false))],
     );
     per_step_us("blade_fee (FEE only, d_cutoff 2 m)", "blade_fee", &[]);
+    // Erosion's cost as a multiple of the step without it, both measured in this run.
+    println!(
+        "erosion on / off, compaction on:  {both:>8.1} / {compaction:>6.1} us = {:>5.2}x",
+        both / compaction
+    );
+    println!(
+        "erosion on / off, compaction off: {erosion:>8.1} / {neither:>6.1} us = {:>5.2}x",
+        erosion / neither
+    );
 }

@@ -371,9 +371,11 @@ impl SoilWorld {
                 return false;
             }
             let j = self.grid.index(x as usize, y as usize);
+            if (self.grid.height(j) - h).abs() <= dist * rise {
+                return false;
+            }
             let [cx, cy] = self.grid.cell_center(x as usize, y as usize);
-            let ahead = (cx - pose.edge[0]) * f[0] + (cy - pose.edge[1]) * f[1] > 0.0;
-            !ahead && (self.grid.height(j) - h).abs() > dist * rise
+            (cx - pose.edge[0]) * f[0] + (cy - pose.edge[1]) * f[1] <= 0.0
         })
     }
 

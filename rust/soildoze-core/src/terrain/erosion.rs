@@ -23,7 +23,7 @@
 //!   `gamma` are the material's at the stratum's void ratio, computed once per material
 //!   ([`ErosionMaterial`]).
 //!
-//! Soil that slides lands on the lower neighbours as a loose, disturbed layer at the
+//! Soil that slides lands on the lower neighbours (or runs on, see below) as a loose, disturbed layer at the
 //! material's loosest void ratio, `e_max`; the face it came from keeps its flag, so a cut
 //! in clay that stands stays undisturbed. Solids move exactly: what one column loses, its
 //! neighbours gain, the last share taking the remainder.
@@ -31,16 +31,19 @@
 //! # Solver
 //!
 //! An avalanche sweep over a work list rather than passes over blocks: only cells that
-//! something marked ([`Erosion::mark`]) or that a slide touched are visited. A visit of a
+//! something marked ([`Erosion::mark`]) or that a slide changed are visited. A visit of a
 //! cell finds the lower neighbours it is too steep towards and moves, from its top layer,
 //! what puts the cell and all of them at their limit together (a water-filling of the
 //! excesses: one solve, not one pair at a time), scaled by `2 rate` (so `rate = 0.5`
-//! settles it). A cell that moved soil queues itself and its 8 neighbours for the next
-//! round. `max_iterations` rounds run per [`Erosion::step`]; what is left waits for the
-//! next step. Rounds visit cells in the order they were queued, marks in row order: no
-//! hash map, no dependence on anything but the inputs, so two runs give the same bits.
-//! Most visits end after eight height comparisons against the gentlest limit of any
-//! material, so the cost follows the soil that moves.
+//! settles it). Soil handed to a neighbour that is itself at repose towards a lower one
+//! runs on down the face, cell by cell, to where it can rest: it reaches the toe in one
+//! visit instead of one cell per visit, which is what keeps a growing windrow cheap. The
+//! donor, its neighbours now too steep towards it and any cell left too steep by what
+//! came to rest on it are queued for the next round; nothing else can have got steeper.
+//! `max_iterations` rounds run per [`Erosion::step`]; what is left waits for the next
+//! step. Rounds visit cells in the order they were queued, marks row by row: no hash map,
+//! nothing but the inputs decides, so two runs give the same bits. Most visits end after
+//! eight height comparisons against the gentlest limit of any material.
 //!
 //! # Departures
 //!
@@ -55,7 +58,8 @@
 //!   face relaxes step by step to `theta(H)` instead of shearing off one wedge. No tension
 //!   cracks, no pore pressure, no time scale beyond `rate` and `max_iterations`.
 //! - Visits are sequential (Gauss-Seidel), so a symmetric pile relaxes to a pile that is
-//!   symmetric to within the stopping tolerance, not bit for bit.
+//!   symmetric to a few millimetres, not bit for bit; soil running down a face follows
+//!   the neighbour that bounds it (ties: the first in [`NEIGHBOURS`]' order).
 
 use std::f64::consts::{FRAC_PI_2, PI, SQRT_2};
 
@@ -84,6 +88,9 @@ pub const NEIGHBOURS: [(isize, isize, f64); 8] = [
 /// Longest run of steps, cells each way, followed to measure a face's height. A vertical
 /// cut is one step; 64 cells of 0.05 m are 3.2 m of face.
 const MAX_FACE_STEPS: usize = 64;
+
+/// Most cells loose soil runs over before it is dumped where it is (and that cell queued).
+const MAX_RUN: usize = 32;
 
 /// How hard one call of [`Erosion::step`] relaxes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -213,6 +220,8 @@ pub struct Erosion {
     queued: Vec<bool>,
     /// Cells a tool holds in place: no soil flows into or out of them.
     held: Vec<bool>,
+    /// Index offsets of [`NEIGHBOURS`] for a cell off the grid's border.
+    offsets: [isize; 8],
 }
 
 impl Erosion {
@@ -230,6 +239,7 @@ impl Erosion {
             deferred: Vec::new(),
             queued: vec![false; nx * ny],
             held: vec![false; nx * ny],
+            offsets: NEIGHBOURS.map(|(dx, dy, _)| dy * nx as isize + dx),
         }
     }
 
@@ -321,8 +331,9 @@ impl Erosion {
         let mut rec = [(0usize, 0.0f64); 8];
         let mut n = 0;
         let mut blocked = false;
-        for &(dx, dy, dist) in &NEIGHBOURS {
-            let Some(j) = self.neighbour(ix, iy, dx, dy) else { continue };
+        let inner = self.interior((ix, iy));
+        for (k, &(dx, dy, dist)) in NEIGHBOURS.iter().enumerate() {
+            let Some(j) = self.around(i, (ix, iy), k, inner) else { continue };
             let r = dist * l;
             let d = h - grid.height(j);
             // Most neighbours are gentler than any limit: decide from the heights alone.
@@ -385,15 +396,81 @@ impl Erosion {
             }
             let s = if k == last { left } else { solid * (shares[k] / total) };
             left -= s;
-            grid.deposit(rec[k].0, s, top.material, mat.loose_void_ratio);
+            self.run_out(grid, rec[k].0, s, top.material);
         }
+        // Visit again: the donor (it may still be too steep) and the neighbours now too
+        // steep towards it (it is lower). Nothing else got steeper: a cell the soil came to
+        // rest on was queued by `run_out` if it was left too steep.
         self.queue(i);
-        for &(dx, dy, _) in &NEIGHBOURS {
-            if let Some(j) = self.neighbour(ix, iy, dx, dy) {
-                self.queue(j);
+        let h = grid.height(i);
+        for (k, &(_, _, dist)) in NEIGHBOURS.iter().enumerate() {
+            if let Some(j) = self.around(i, (ix, iy), k, inner) {
+                if grid.height(j) - h > dist * l * self.gentlest + tol {
+                    self.queue(j);
+                }
             }
         }
         true
+    }
+
+    /// Lays `solid` m^3 of loose `material` on cell `start`, or, where that cell is already
+    /// at its limit towards a neighbour (it can hold nothing more at repose), lets it run on
+    /// to the neighbour that bounds it, for at most [`MAX_RUN`] cells. Soil thus rolls down
+    /// a face already at repose to its toe in one visit rather than one cell per visit; it
+    /// spreads from where it stops as any other soil does. A cell left steeper than its
+    /// limit is queued.
+    fn run_out(&mut self, grid: &mut Grid, start: usize, solid: f64, material: u16) {
+        let mat = self.materials[material as usize];
+        let (e, l) = (mat.loose_void_ratio, grid.cell_size());
+        let tol = EXCESS_TOLERANCE * l;
+        let thickness = solid * (1.0 + e) / grid.cell_area();
+        let mut c = start;
+        let mut room = f64::INFINITY;
+        for _ in 0..MAX_RUN {
+            // The room above `c` at repose: the least, over its neighbours, of their height
+            // plus their rise at repose, less its own.
+            let h = grid.height(c);
+            let at = ((c % self.nx) as isize, (c / self.nx) as isize);
+            let inner = self.interior(at);
+            let mut next = None;
+            room = f64::INFINITY;
+            for (k, &(_, _, dist)) in NEIGHBOURS.iter().enumerate() {
+                let Some(n) = self.around(c, at, k, inner) else { continue };
+                if self.held[n] {
+                    continue;
+                }
+                let r = dist * l * mat.tan_repose + grid.height(n) - h;
+                if r < room {
+                    room = r;
+                    next = Some(n);
+                }
+            }
+            match next {
+                Some(n) if room <= tol => c = n,
+                _ => break,
+            }
+        }
+        grid.deposit(c, solid, material, e);
+        // Only the cell itself can have got too steep: its neighbours' drops to it shrank.
+        if thickness > room + tol {
+            self.queue(c);
+        }
+    }
+
+    /// Neighbour `k` of [`NEIGHBOURS`] of cell `i` at (ix, iy); `interior` when the cell is
+    /// off the border (every neighbour exists: no bounds to check).
+    #[inline(always)]
+    fn around(&self, i: usize, (ix, iy): (isize, isize), k: usize, interior: bool) -> Option<usize> {
+        if interior {
+            Some(i.wrapping_add_signed(self.offsets[k]))
+        } else {
+            self.neighbour(ix, iy, NEIGHBOURS[k].0, NEIGHBOURS[k].1)
+        }
+    }
+
+    #[inline]
+    fn interior(&self, (ix, iy): (isize, isize)) -> bool {
+        ix > 0 && iy > 0 && ((ix + 1) as usize) < self.nx && ((iy + 1) as usize) < self.ny
     }
 
     #[inline]
@@ -763,17 +840,33 @@ mod tests {
                 continue;
             }
             assert!(((g.solid_volume() - before.solid_volume()) / before.solid_volume()).abs() < 1e-12);
-            // The face's run of steps steeper than phi stands at the angle its height allows.
+            // Each run of steps steeper than phi is a face: its steps stand no steeper than
+            // the angle its height allows.
             let row: Vec<f64> = (0..nx).map(|ix| g.height(g.index(ix, 1))).collect();
             let steps: Vec<f64> = row.windows(2).map(|w| w[0] - w[1]).collect();
-            let tan_phi = 30f64.to_radians().tan();
-            let face: f64 = steps.iter().filter(|&&s| s > CELL * tan_phi).sum();
-            let limit = mat.tan_standing(face);
-            let steepest = steps.iter().copied().fold(0.0, f64::max) / CELL;
-            assert!(steepest <= limit + EXCESS_TOLERANCE + 1e-9, "{steepest} > {limit}");
-            assert!(steepest > 0.9 * limit, "relaxed too far: {steepest} vs {limit}");
-            // Culmann: that face is at most its critical height at its mean angle.
-            assert!(face > mat.critical_height && face <= 1.0 + 1e-9, "{face}");
+            let steep = CELL * 30f64.to_radians().tan();
+            let (mut k, mut tallest, mut at_limit) = (0, 0.0, 0.0);
+            while k < steps.len() {
+                let start = k;
+                while k < steps.len() && steps[k] > steep {
+                    k += 1;
+                }
+                if k == start {
+                    k += 1;
+                    continue;
+                }
+                let face: f64 = steps[start..k].iter().sum();
+                let limit = mat.tan_standing(face);
+                let steepest = steps[start..k].iter().copied().fold(0.0, f64::max) / CELL;
+                assert!(steepest <= limit + EXCESS_TOLERANCE + 1e-9, "{face} m face: {steepest} > {limit}");
+                if face > tallest {
+                    (tallest, at_limit) = (face, steepest / limit);
+                }
+            }
+            // The cut failed (it was taller than a vertical face stands) and its face now
+            // stands at the limit of its height, not gentler.
+            assert!(tallest > mat.critical_height && tallest <= 1.0 + 1e-9, "{tallest}");
+            assert!(at_limit > 0.9, "relaxed too far: {at_limit} of the limit");
             // The crest keeps its undisturbed soil; what slid lies loose at the toe.
             assert!(!g.top(g.index(0, 1)).unwrap().disturbed);
             assert!(g.top(g.index(21, 1)).is_some_and(|l| l.disturbed), "{row:?}");
