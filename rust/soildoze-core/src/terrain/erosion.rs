@@ -68,9 +68,10 @@ use crate::soil::SoilMaterial;
 
 /// An excess height difference at or below this fraction of the cell size counts as at
 /// the limit. Relaxation at `rate < 0.5` closes the excess geometrically, so without a
-/// floor it would never stop; 1e-3 of a 0.05 m cell is 50 um, below anything a vehicle or a
-/// camera sees.
-pub const EXCESS_TOLERANCE: f64 = 1e-3;
+/// floor it would never stop; 5e-3 of a 0.05 m cell is 0.25 mm (a slope 0.3 deg steeper
+/// than its limit), below anything a vehicle or a camera sees, and it spares the visits
+/// that would move less.
+pub const EXCESS_TOLERANCE: f64 = 5e-3;
 
 /// The 8 neighbours as (dx, dy, distance in cells), axes first, in the fixed order every
 /// visit uses.
@@ -320,26 +321,47 @@ impl Erosion {
             self.defer(i);
             return false;
         }
-        // Bare bedrock does not erode.
-        let Some(&top) = grid.top(i) else { return false };
         let l = grid.cell_size();
         let tol = EXCESS_TOLERANCE * l;
         let h = grid.height(i);
         let (ix, iy) = ((i % self.nx) as isize, (i / self.nx) as isize);
+        let inner = self.interior((ix, iy));
+        // Most visits end here: no neighbour is lower by more than the gentlest limit of any
+        // soil allows, decided from the heights alone (before reading the column).
+        let gentle = NEIGHBOURS.map(|(_, _, dist)| dist * l * self.gentlest + tol);
+        let mut steep = [false; 8];
+        let mut any = false;
+        if inner {
+            let s = grid.surface();
+            for k in 0..8 {
+                steep[k] = h - s[i.wrapping_add_signed(self.offsets[k])] > gentle[k];
+                any |= steep[k];
+            }
+        } else {
+            for k in 0..8 {
+                if let Some(j) = self.around(i, (ix, iy), k, inner) {
+                    steep[k] = h - grid.height(j) > gentle[k];
+                    any |= steep[k];
+                }
+            }
+        }
+        if !any {
+            return false;
+        }
+        // Bare bedrock does not erode.
+        let Some(&top) = grid.top(i) else { return false };
         let mat = self.materials[top.material as usize];
         // (receiver, excess) of the lower neighbours beyond the limit.
         let mut rec = [(0usize, 0.0f64); 8];
         let mut n = 0;
         let mut blocked = false;
-        let inner = self.interior((ix, iy));
         for (k, &(dx, dy, dist)) in NEIGHBOURS.iter().enumerate() {
-            let Some(j) = self.around(i, (ix, iy), k, inner) else { continue };
-            let r = dist * l;
-            let d = h - grid.height(j);
-            // Most neighbours are gentler than any limit: decide from the heights alone.
-            if d <= r * self.gentlest + tol {
+            if !steep[k] {
                 continue;
             }
+            let j = self.around(i, (ix, iy), k, inner).expect("a steep neighbour exists");
+            let r = dist * l;
+            let d = h - grid.height(j);
             let tan_limit =
                 if top.disturbed { mat.tan_repose } else { self.standing_tan(grid, &mat, i, j, (dx, dy), r) };
             let excess = d - r * tan_limit;
@@ -403,9 +425,9 @@ impl Erosion {
         // rest on was queued by `run_out` if it was left too steep.
         self.queue(i);
         let h = grid.height(i);
-        for (k, &(_, _, dist)) in NEIGHBOURS.iter().enumerate() {
+        for (k, &gentle) in gentle.iter().enumerate() {
             if let Some(j) = self.around(i, (ix, iy), k, inner) {
-                if grid.height(j) - h > dist * l * self.gentlest + tol {
+                if grid.height(j) - h > gentle {
                     self.queue(j);
                 }
             }
@@ -424,27 +446,12 @@ impl Erosion {
         let (e, l) = (mat.loose_void_ratio, grid.cell_size());
         let tol = EXCESS_TOLERANCE * l;
         let thickness = solid * (1.0 + e) / grid.cell_area();
+        let rise = NEIGHBOURS.map(|(_, _, dist)| dist * l * mat.tan_repose);
         let mut c = start;
         let mut room = f64::INFINITY;
         for _ in 0..MAX_RUN {
-            // The room above `c` at repose: the least, over its neighbours, of their height
-            // plus their rise at repose, less its own.
-            let h = grid.height(c);
-            let at = ((c % self.nx) as isize, (c / self.nx) as isize);
-            let inner = self.interior(at);
-            let mut next = None;
-            room = f64::INFINITY;
-            for (k, &(_, _, dist)) in NEIGHBOURS.iter().enumerate() {
-                let Some(n) = self.around(c, at, k, inner) else { continue };
-                if self.held[n] {
-                    continue;
-                }
-                let r = dist * l * mat.tan_repose + grid.height(n) - h;
-                if r < room {
-                    room = r;
-                    next = Some(n);
-                }
-            }
+            let next;
+            (room, next) = self.room_at(grid, c, &rise);
             match next {
                 Some(n) if room <= tol => c = n,
                 _ => break,
@@ -455,6 +462,42 @@ impl Erosion {
         if thickness > room + tol {
             self.queue(c);
         }
+    }
+
+    /// The room above cell `c` at repose, the least over its neighbours of their height
+    /// plus their `rise` at repose less its own, and the neighbour that bounds it; held
+    /// cells do not count.
+    #[inline]
+    fn room_at(&self, grid: &Grid, c: usize, rise: &[f64; 8]) -> (f64, Option<usize>) {
+        let h = grid.height(c);
+        let at = ((c % self.nx) as isize, (c / self.nx) as isize);
+        let inner = self.interior(at);
+        if inner {
+            // The common case, without bounds or held tests in the loop: held cells are
+            // few, so test only the one found and fall back if it is held.
+            let s = grid.surface();
+            let (mut room, mut best) = (f64::INFINITY, 0);
+            for (k, (&off, &rise)) in self.offsets.iter().zip(rise).enumerate() {
+                let r = rise + s[c.wrapping_add_signed(off)] - h;
+                // Selects, not branches: which neighbour bounds the room is unpredictable.
+                let lower = r < room;
+                best = if lower { k } else { best };
+                room = if lower { r } else { room };
+            }
+            let n = c.wrapping_add_signed(self.offsets[best]);
+            if !self.held[n] {
+                return (room, Some(n));
+            }
+        }
+        let (mut room, mut next) = (f64::INFINITY, None);
+        for (k, &rise) in rise.iter().enumerate() {
+            let Some(n) = self.around(c, at, k, inner) else { continue };
+            let r = rise + grid.height(n) - h;
+            if !self.held[n] && r < room {
+                (room, next) = (r, Some(n));
+            }
+        }
+        (room, next)
     }
 
     /// Neighbour `k` of [`NEIGHBOURS`] of cell `i` at (ix, iy); `interior` when the cell is
