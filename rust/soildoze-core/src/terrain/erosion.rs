@@ -126,6 +126,11 @@ pub struct ErosionMaterial {
     pub loose_void_ratio: f64,
     /// Friction angle `phi` of the undisturbed soil, rad.
     pub friction_angle: f64,
+    /// tan(phi): steps steeper than this make up a face.
+    pub tan_friction: f64,
+    /// The least any undisturbed face stands at, tan(max(phi, repose)): undisturbed soil
+    /// stands at least as steep as the same soil loose.
+    pub tan_floor: f64,
     /// `4 c / gamma` of the undisturbed soil, m: the scale of every critical height.
     pub cohesive_height: f64,
     /// Critical height of a vertical cut, `4 c / gamma tan(45 deg + phi / 2)`, m.
@@ -160,6 +165,8 @@ impl ErosionMaterial {
             tan_repose,
             loose_void_ratio,
             friction_angle,
+            tan_friction: friction_angle.tan(),
+            tan_floor: friction_angle.tan().max(tan_repose),
             cohesive_height,
             critical_height: cohesive_height * (0.25 * PI + 0.5 * friction_angle).tan(),
         }
@@ -194,11 +201,6 @@ impl ErosionMaterial {
             phi
         };
         theta.clamp(phi, FRAC_PI_2).tan().max(self.tan_repose)
-    }
-
-    /// The least any undisturbed face of this material stands at: tan(max(phi, repose)).
-    fn tan_floor(&self) -> f64 {
-        self.friction_angle.tan().max(self.tan_repose)
     }
 }
 
@@ -544,9 +546,9 @@ impl Erosion {
     ) -> f64 {
         if mat.critical_height <= 0.0 {
             // Cohesionless: phi whatever the height.
-            return mat.tan_floor();
+            return mat.tan_floor;
         }
-        let steep = r * mat.friction_angle.tan();
+        let steep = r * mat.tan_friction;
         let mut face = grid.height(i) - grid.height(j);
         for (start, sign) in [(j, 1), (i, -1)] {
             let mut k = start;
