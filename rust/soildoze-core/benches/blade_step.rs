@@ -2,7 +2,7 @@
 //!
 //! `cargo bench -p soildoze-core --bench blade_step`. Prints the default-physics scene
 //! (erosion and compaction on) beside the FEE-only scene (neither) and with each subsystem
-//! alone, all measured in the same run; one core. The last two lines put the steps with
+//! alone, all measured in the same run; one core. The last lines put the steps with
 //! erosion beside the same steps without it.
 use std::hint::black_box;
 use std::time::Instant;
@@ -48,6 +48,16 @@ fn main() {
         &[("erosion".into(), OverrideValue::Bool(false)), ("compaction".into(), OverrideValue::Bool(false))],
     );
     per_step_us("blade_fee (FEE only, d_cutoff 2 m)", "blade_fee", &[]);
+    // The scene relaxes 80 % of a cell's excess per visit (rate 0.4); settling it whole
+    // costs fewer visits.
+    let settle = per_step_us(
+        "blade_default, erosion only, rate 0.5",
+        "blade_default",
+        &[
+            ("compaction".into(), OverrideValue::Bool(false)),
+            ("erosion.rate".into(), OverrideValue::Float(0.5)),
+        ],
+    );
     // Erosion's cost as a multiple of the step without it, both measured in this run.
     println!(
         "erosion on / off, compaction on:  {both:>8.1} / {compaction:>6.1} us = {:>5.2}x",
@@ -56,5 +66,9 @@ fn main() {
     println!(
         "erosion on / off, compaction off: {erosion:>8.1} / {neither:>6.1} us = {:>5.2}x",
         erosion / neither
+    );
+    println!(
+        "erosion on / off, rate 0.5:       {settle:>8.1} / {neither:>6.1} us = {:>5.2}x",
+        settle / neither
     );
 }
