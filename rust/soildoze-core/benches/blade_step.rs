@@ -3,7 +3,9 @@
 //! `cargo bench -p soildoze-core --bench blade_step`. Prints the default-physics scene
 //! (erosion and compaction on) beside the FEE-only scene (neither) and with each subsystem
 //! alone, all measured in the same run; one core. The last lines put the steps with
-//! erosion beside the same steps without it.
+//! erosion beside the same steps without it. The scenes take turns, one run each per
+//! round, and each keeps its best round: a busy spell on a shared machine then slows all
+//! of them alike rather than whichever was being timed.
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -11,64 +13,61 @@ use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 
-fn per_step_us(label: &str, scene: &str, overrides: &[(String, OverrideValue)]) -> f64 {
-    let scene = Scene::load(scene, overrides).unwrap();
+const ROUNDS: u64 = 7;
+
+/// One timed run of `scene` from terrain seed `seed`: us per step.
+fn run_us(scene: &Scene, seed: u64) -> f64 {
     let dt = scene.dt_s;
-    let mut best = f64::INFINITY;
-    for rep in 0..5 {
-        let mut world = SoilWorld::new(&scene, rep, None).unwrap();
-        let speed = 0.5;
-        let mut pose = BladePose { edge: [1.0, 0.0, -0.15], yaw: 0.0, angle: 80f64.to_radians() };
-        // Warm up: let the pile and the windrows form before timing.
-        for _ in 0..120 {
-            pose.edge[0] += speed * dt;
-            black_box(world.step(pose, [speed, 0.0, 0.0]));
-        }
-        let n = 480;
-        let t = Instant::now();
-        for _ in 0..n {
-            pose.edge[0] += speed * dt;
-            black_box(world.step(pose, [speed, 0.0, 0.0]));
-        }
-        best = best.min(t.elapsed().as_secs_f64() / n as f64);
+    let mut world = SoilWorld::new(scene, seed, None).unwrap();
+    let speed = 0.5;
+    let mut pose = BladePose { edge: [1.0, 0.0, -0.15], yaw: 0.0, angle: 80f64.to_radians() };
+    // Warm up: let the pile and the windrows form before timing.
+    for _ in 0..120 {
+        pose.edge[0] += speed * dt;
+        black_box(world.step(pose, [speed, 0.0, 0.0]));
     }
-    println!("{label:<52} {:>8.1} us/step", best * 1e6);
-    best * 1e6
+    let n = 480;
+    let t = Instant::now();
+    for _ in 0..n {
+        pose.edge[0] += speed * dt;
+        black_box(world.step(pose, [speed, 0.0, 0.0]));
+    }
+    t.elapsed().as_secs_f64() / n as f64 * 1e6
 }
 
 fn main() {
-    let ov = |k: &str, v: bool| vec![(k.to_owned(), OverrideValue::Bool(v))];
-    println!("2 m blade, 10 slices, 0.15 m cut at 0.5 m/s, 0.05 m cells, dt = 1/60 s (best of 5)");
-    let both = per_step_us("blade_default: erosion + compaction", "blade_default", &[]);
-    let erosion = per_step_us("blade_default, erosion only", "blade_default", &ov("compaction", false));
-    let compaction = per_step_us("blade_default, compaction only", "blade_default", &ov("erosion", false));
-    let neither = per_step_us(
-        "blade_default, neither",
-        "blade_default",
-        &[("erosion".into(), OverrideValue::Bool(false)), ("compaction".into(), OverrideValue::Bool(false))],
-    );
-    per_step_us("blade_fee (FEE only, d_cutoff 2 m)", "blade_fee", &[]);
+    let off =
+        |keys: &[&str]| keys.iter().map(|k| (k.to_string(), OverrideValue::Bool(false))).collect::<Vec<_>>();
+    let mut settle = off(&["compaction"]);
     // The scene relaxes 80 % of a cell's excess per visit (rate 0.4); settling it whole
     // costs fewer visits.
-    let settle = per_step_us(
-        "blade_default, erosion only, rate 0.5",
-        "blade_default",
-        &[
-            ("compaction".into(), OverrideValue::Bool(false)),
-            ("erosion.rate".into(), OverrideValue::Float(0.5)),
-        ],
-    );
+    settle.push(("erosion.rate".into(), OverrideValue::Float(0.5)));
+    let cases: Vec<(&str, Scene)> = [
+        ("blade_default: erosion + compaction", "blade_default", vec![]),
+        ("blade_default, erosion only", "blade_default", off(&["compaction"])),
+        ("blade_default, compaction only", "blade_default", off(&["erosion"])),
+        ("blade_default, neither", "blade_default", off(&["erosion", "compaction"])),
+        ("blade_fee (FEE only, d_cutoff 2 m)", "blade_fee", vec![]),
+        ("blade_default, erosion only, rate 0.5", "blade_default", settle),
+    ]
+    .into_iter()
+    .map(|(label, name, overrides)| (label, Scene::load(name, &overrides).unwrap()))
+    .collect();
+    let mut best = vec![f64::INFINITY; cases.len()];
+    for round in 0..ROUNDS {
+        for (b, (_, scene)) in best.iter_mut().zip(&cases) {
+            *b = b.min(run_us(scene, round));
+        }
+    }
+    println!("2 m blade, 10 slices, 0.15 m cut at 0.5 m/s, 0.05 m cells, dt = 1/60 s (best of {ROUNDS})");
+    for ((label, _), b) in cases.iter().zip(&best) {
+        println!("{label:<52} {b:>8.1} us/step");
+    }
     // Erosion's cost as a multiple of the step without it, both measured in this run.
-    println!(
-        "erosion on / off, compaction on:  {both:>8.1} / {compaction:>6.1} us = {:>5.2}x",
-        both / compaction
-    );
-    println!(
-        "erosion on / off, compaction off: {erosion:>8.1} / {neither:>6.1} us = {:>5.2}x",
-        erosion / neither
-    );
-    println!(
-        "erosion on / off, rate 0.5:       {settle:>8.1} / {neither:>6.1} us = {:>5.2}x",
-        settle / neither
-    );
+    let ratio = |label: &str, on: f64, off: f64| {
+        println!("{label:<34}{on:>8.1} / {off:>6.1} us = {:>5.2}x", on / off)
+    };
+    ratio("erosion on / off, compaction on:", best[0], best[2]);
+    ratio("erosion on / off, compaction off:", best[1], best[3]);
+    ratio("erosion on / off, rate 0.5:", best[5], best[3]);
 }

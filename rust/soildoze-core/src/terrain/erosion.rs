@@ -225,6 +225,9 @@ pub struct Erosion {
     held: Vec<bool>,
     /// Index offsets of [`NEIGHBOURS`] for a cell off the grid's border.
     offsets: [isize; 8],
+    /// Per cell: on the grid's border (some neighbour is missing). Looked up rather than
+    /// derived from the cell's column and row, which costs an integer division.
+    border: Vec<bool>,
 }
 
 impl Erosion {
@@ -243,6 +246,9 @@ impl Erosion {
             queued: vec![false; nx * ny],
             held: vec![false; nx * ny],
             offsets: NEIGHBOURS.map(|(dx, dy, _)| dy * nx as isize + dx),
+            border: (0..nx * ny)
+                .map(|i| i % nx == 0 || i % nx + 1 == nx || i < nx || i + nx >= nx * ny)
+                .collect(),
         }
     }
 
@@ -326,8 +332,8 @@ impl Erosion {
         let l = grid.cell_size();
         let tol = EXCESS_TOLERANCE * l;
         let h = grid.height(i);
-        let (ix, iy) = ((i % self.nx) as isize, (i / self.nx) as isize);
-        let inner = self.interior((ix, iy));
+        let inner = !self.border[i];
+        let (ix, iy) = if inner { (0, 0) } else { self.xy(i) };
         // Most visits end here: no neighbour is lower by more than the gentlest limit of any
         // soil allows, decided from the heights alone (before reading the column).
         let gentle = NEIGHBOURS.map(|(_, _, dist)| dist * l * self.gentlest + tol);
@@ -472,8 +478,8 @@ impl Erosion {
     #[inline]
     fn room_at(&self, grid: &Grid, c: usize, rise: &[f64; 8]) -> (f64, Option<usize>) {
         let h = grid.height(c);
-        let at = ((c % self.nx) as isize, (c / self.nx) as isize);
-        let inner = self.interior(at);
+        let inner = !self.border[c];
+        let at = if inner { (0, 0) } else { self.xy(c) };
         if inner {
             // The common case, without bounds or held tests in the loop: held cells are
             // few, so test only the one found and fall back if it is held.
@@ -503,7 +509,7 @@ impl Erosion {
     }
 
     /// Neighbour `k` of [`NEIGHBOURS`] of cell `i` at (ix, iy); `interior` when the cell is
-    /// off the border (every neighbour exists: no bounds to check).
+    /// off the border (every neighbour exists: no bounds to check, and (ix, iy) unused).
     #[inline(always)]
     fn around(&self, i: usize, (ix, iy): (isize, isize), k: usize, interior: bool) -> Option<usize> {
         if interior {
@@ -513,9 +519,10 @@ impl Erosion {
         }
     }
 
+    /// Column and row of cell `i`.
     #[inline]
-    fn interior(&self, (ix, iy): (isize, isize)) -> bool {
-        ix > 0 && iy > 0 && ((ix + 1) as usize) < self.nx && ((iy + 1) as usize) < self.ny
+    fn xy(&self, i: usize) -> (isize, isize) {
+        ((i % self.nx) as isize, (i / self.nx) as isize)
     }
 
     #[inline]
@@ -553,7 +560,7 @@ impl Erosion {
         for (start, sign) in [(j, 1), (i, -1)] {
             let mut k = start;
             for _ in 0..MAX_FACE_STEPS {
-                let (kx, ky) = ((k % self.nx) as isize, (k / self.nx) as isize);
+                let (kx, ky) = self.xy(k);
                 let Some(next) = self.neighbour(kx, ky, sign * dx, sign * dy) else { break };
                 // Down the face from j: k above next; up it from i: next above k.
                 let step = sign as f64 * (grid.height(k) - grid.height(next));
