@@ -145,6 +145,18 @@ fn loose_gravel_cut_along_a_diagonal_relaxes_to_repose() {
 }
 
 #[test]
+fn at_the_scenes_own_pace_loose_gravel_still_settles_at_repose() {
+    // blade_default relaxes one round per step at rate 0.4: slower, to the same slopes.
+    let mut scene = flat_scene("gravel", Some(0.0));
+    scene.erosion = Scene::load("blade_default", &[]).unwrap().erosion;
+    assert_eq!(scene.erosion, Some(ErosionConfig { max_iterations: 1, rate: 0.4 }));
+    let (world, before, after) = cut_and_settle(&scene, (1.5, -0.4, 45f64.to_radians()), 0.1, 0.6, 600);
+    assert_ledger_exact(before, after);
+    let (steepest, at) = steepest_face(&world.grid);
+    assert!((steepest - 38.0).abs() <= 3.0, "steepest face {steepest:.2} deg at {at:?}, repose 38 deg");
+}
+
+#[test]
 fn a_diagonal_windrow_of_disturbed_gravel_settles_at_repose() {
     // Dense gravel (its own density) whose pile is dumped as one windrow along the
     // diagonal: only the loose soil of the windrow moves, and it stands at repose.
