@@ -4,8 +4,10 @@
 //! (erosion and compaction on) beside the FEE-only scene (neither) and with each subsystem
 //! alone, all measured in the same run; one core. The last lines put the steps with
 //! erosion beside the same steps without it. The scenes take turns, one run each per
-//! round, and each keeps its best round: a busy spell on a shared machine then slows all
-//! of them alike rather than whichever was being timed.
+//! round, every round on the same terrain; each run is timed in slices of 20 steps and
+//! each slice keeps its fastest round. On a shared machine a run as long as erosion's is
+//! otherwise preempted in every round while the light scenes' short runs slip through,
+//! which inflates the ratio by the machine's load.
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -13,12 +15,16 @@ use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::tool::blade::BladePose;
 use soildoze_core::world::SoilWorld;
 
-const ROUNDS: u64 = 7;
+const ROUNDS: usize = 7;
+/// Timed steps per run, and the slices they are timed in.
+const STEPS: usize = 480;
+const SLICE: usize = 20;
 
-/// One timed run of `scene` from terrain seed `seed`: us per step.
-fn run_us(scene: &Scene, seed: u64) -> f64 {
+/// One run of `scene` (terrain seed 0, so every round does the same work): the time of
+/// each slice of `SLICE` steps, s.
+fn run_slices(scene: &Scene) -> Vec<f64> {
     let dt = scene.dt_s;
-    let mut world = SoilWorld::new(scene, seed, None).unwrap();
+    let mut world = SoilWorld::new(scene, 0, None).unwrap();
     let speed = 0.5;
     let mut pose = BladePose { edge: [1.0, 0.0, -0.15], yaw: 0.0, angle: 80f64.to_radians() };
     // Warm up: let the pile and the windrows form before timing.
@@ -26,13 +32,16 @@ fn run_us(scene: &Scene, seed: u64) -> f64 {
         pose.edge[0] += speed * dt;
         black_box(world.step(pose, [speed, 0.0, 0.0]));
     }
-    let n = 480;
-    let t = Instant::now();
-    for _ in 0..n {
-        pose.edge[0] += speed * dt;
-        black_box(world.step(pose, [speed, 0.0, 0.0]));
-    }
-    t.elapsed().as_secs_f64() / n as f64 * 1e6
+    (0..STEPS / SLICE)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..SLICE {
+                pose.edge[0] += speed * dt;
+                black_box(world.step(pose, [speed, 0.0, 0.0]));
+            }
+            t.elapsed().as_secs_f64()
+        })
+        .collect()
 }
 
 fn main() {
@@ -53,12 +62,18 @@ fn main() {
     .into_iter()
     .map(|(label, name, overrides)| (label, Scene::load(name, &overrides).unwrap()))
     .collect();
-    let mut best = vec![f64::INFINITY; cases.len()];
-    for round in 0..ROUNDS {
-        for (b, (_, scene)) in best.iter_mut().zip(&cases) {
-            *b = b.min(run_us(scene, round));
+    // Per scene and slice, the fastest of the rounds; a scene's step is their sum over
+    // the steps. The slices are short (well under a scheduler's time slice for the
+    // lighter scenes, a few for erosion), so each escapes the other jobs in some round.
+    let mut fastest = vec![vec![f64::INFINITY; STEPS / SLICE]; cases.len()];
+    for _ in 0..ROUNDS {
+        for (f, (_, scene)) in fastest.iter_mut().zip(&cases) {
+            for (a, b) in f.iter_mut().zip(run_slices(scene)) {
+                *a = a.min(b);
+            }
         }
     }
+    let best: Vec<f64> = fastest.iter().map(|f| f.iter().sum::<f64>() / STEPS as f64 * 1e6).collect();
     println!("2 m blade, 10 slices, 0.15 m cut at 0.5 m/s, 0.05 m cells, dt = 1/60 s (best of {ROUNDS})");
     for ((label, _), b) in cases.iter().zip(&best) {
         println!("{label:<52} {b:>8.1} us/step");
