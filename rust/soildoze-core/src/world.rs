@@ -234,14 +234,14 @@ impl SoilWorld {
         }
         self.move_pile(&pose, travel, velocity);
         // The blade's face holds the soil ahead of its edge and the plate the trench under
-        // it: no slumping across the blade.
-        let held = match self.erosion {
-            Some(_) => self.footprint_cells_band(
+        // it: no slumping across the blade. Nothing to visit, nothing to hold.
+        let held = match &self.erosion {
+            Some((erosion, _)) if erosion.pending() > 0 => self.footprint_cells_band(
                 &pose,
                 self.blade.thickness + self.grid.cell_size(),
                 self.grid.cell_size(),
             ),
-            None => Vec::new(),
+            _ => Vec::new(),
         };
         if let Some((erosion, params)) = &mut self.erosion {
             for &(i, _) in &held {
