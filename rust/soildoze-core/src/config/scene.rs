@@ -146,14 +146,17 @@ impl Default for PileConfig {
     }
 }
 
-/// Erosion: slopes above the angle of repose relax.
+/// Erosion (`terrain/erosion.rs`): loose soil steeper than its repose and undisturbed
+/// faces past their cohesive limit relax.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ErosionConfig {
-    /// Relaxation passes per step at most.
+    /// Rounds over the work list of cells to settle, per step at most (what is left waits
+    /// for the next step).
     #[serde(default = "erosion_iterations")]
     pub max_iterations: usize,
-    /// Fraction of a pair's excess height difference moved per pass, in (0, 0.5].
+    /// A visit moves `2 rate` of what would bring a cell and its neighbours to their limit,
+    /// in (0, 0.5].
     #[serde(default = "erosion_rate")]
     pub rate: f64,
 }
