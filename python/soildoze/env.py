@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from soildoze._core import InvalidAction, Sim
+from soildoze._actions import real_actions
+from soildoze._core import Sim
 
 #: Keyword arguments of ``gym.make`` that are not scene overrides.
 _ENV_KWARGS = ("scene", "soil", "render_mode", "render_width", "render_height")
@@ -142,9 +143,7 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Advances one control step (``frame_skip`` physics steps)."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2,):
-            raise InvalidAction(f"action: expected shape (2,), got {a.shape}")
+        a = real_actions(action, (2,))
         obs, reward, terminated, info = self._sim.step(a.tolist())
         if self.render_mode == "human":
             self.render()

@@ -11,7 +11,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from soildoze._core import InvalidAction, SimBatch
+from soildoze._actions import real_actions
+from soildoze._core import SimBatch
 
 _VectorStep = tuple[
     NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
@@ -105,11 +106,7 @@ class SoilDozeVectorEnv(VectorEnv):
 
     def step(self, actions: NDArray[np.float32]) -> _VectorStep:
         """Steps every sub-env (or resets those whose episode ended in the last step)."""
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise InvalidAction(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise InvalidAction("actions: expected finite values, got NaN or infinity")
+        a = real_actions(actions, (self.num_envs, 2), "actions")
         # NEXT_STEP autoreset: sub-envs that ended last step start again now, in the same
         # parallel call as the others' steps; their actions are ignored and their info is
         # the reset's.

@@ -135,3 +135,30 @@ def test_ctrl_c_stops_a_long_rig_run_within_a_second() -> None:
         p.wait()
     assert line == "interrupted"
     assert elapsed < 1.0
+
+
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.array([0.5 + 1j, 0.0]),
+        np.array(["0.5", "0.0"]),
+        np.array(["2026-01-01", "2026-01-02"], dtype="datetime64[D]"),
+        np.array([object(), 0.0], dtype=object),
+    ],
+    ids=["complex", "str", "datetime", "object"],
+)
+def test_actions_that_are_not_real_numbers_are_refused(action: np.ndarray) -> None:
+    env = gym.make("SoilDozeBlade-v0").unwrapped
+    obs0, _ = env.reset(seed=0)
+    with pytest.raises(soildoze.InvalidAction, match="real numbers"):
+        env.step(action)
+    venv = soildoze.SoilDozeVectorEnv(scene="soildoze_blade_v0", num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(soildoze.InvalidAction, match="real numbers"):
+        venv.step(np.stack([action, action]))
+    # Integer and half-precision actions are real numbers and step as their float64 values.
+    obs_int, *_ = env.step(np.array([0, 1], np.int64))
+    env.reset(seed=0)
+    obs_f64, *_ = env.step(np.array([0.0, 1.0]))
+    np.testing.assert_array_equal(obs_int, obs_f64)
+    assert env.observation_space.contains(obs0)

@@ -81,3 +81,19 @@ fn scene_files_must_be_small_regular_files() {
         other => panic!("expected an I/O error, got {other:?}"),
     }
 }
+
+#[test]
+fn an_override_of_the_wrong_kind_names_its_key() {
+    // -1 for a count: the type check fails after the overrides merge, and still names it.
+    let ov = [
+        ("task.speed_m_s".to_string(), OverrideValue::Float(0.5)),
+        ("task.map_ahead".to_string(), OverrideValue::Int(-1)),
+    ];
+    match Scene::load("soildoze_v0", &ov) {
+        Err(SimError::Scene { field, message, .. }) => {
+            assert_eq!(field, "task.map_ahead", "{message}");
+            assert!(message.contains("-1"), "{message}");
+        }
+        other => panic!("expected a scene error, got {other:?}"),
+    }
+}

@@ -331,14 +331,22 @@ impl Scene {
         }
         // Round-trip through a table holding every key with its default, so an override
         // can name a key the file leaves out.
-        let mut table =
-            toml::Table::try_from(&parsed).map_err(|e| scene_err("scene".into(), e.to_string()))?;
+        let base = toml::Table::try_from(&parsed).map_err(|e| scene_err("scene".into(), e.to_string()))?;
+        let mut table = base.clone();
         for (key, value) in overrides {
             apply_override(&mut table, key, value).map_err(|m| scene_err(key.clone(), m))?;
         }
-        let scene: Scene = table
-            .try_into()
-            .map_err(|e: toml::de::Error| scene_err("overrides".into(), e.message().to_owned()))?;
+        let scene: Scene = table.try_into().map_err(|e: toml::de::Error| {
+            // Name the override that does not fit its key (`-1` for a count): the first
+            // that fails alone over the scene.
+            let culprit = overrides.iter().find(|(key, value)| {
+                let mut one = base.clone();
+                apply_override(&mut one, key, value).is_ok() && one.try_into::<Scene>().is_err()
+            });
+            let field = culprit.map_or_else(|| "overrides".to_owned(), |(k, _)| k.clone());
+            let got = culprit.map_or_else(String::new, |(_, v)| format!(" (got {})", v.to_toml()));
+            scene_err(field, format!("{}{got}", e.message()))
+        })?;
         scene.validate(source)?;
         Ok(scene)
     }

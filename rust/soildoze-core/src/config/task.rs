@@ -111,6 +111,16 @@ impl Validate for TaskConfig {
         ensure_count("task.map_across", self.map_across, 1..=MAX_MAP_SIDE)?;
         ensure("task.map_spacing_m", self.map_spacing_m, (Bound::Excluded(0.0), Bound::Included(10.0)))?;
         ensure("task.map_behind_m", self.map_behind_m, 0.0..=100.0)?;
+        if self.random_soils.len() > MAX_RANDOM_SOILS || self.random_soils.iter().any(|m| m.trim().is_empty())
+        {
+            return Err(FieldError::new(
+                "task.random_soils",
+                format!(
+                    "expected at most {MAX_RANDOM_SOILS} non-empty preset names or material files, got {:?}",
+                    self.random_soils
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -122,6 +132,9 @@ fn default_mass() -> f64 {
 fn default_lift_force() -> f64 {
     34000.0
 }
+
+/// Most soils a task may draw from.
+pub const MAX_RANDOM_SOILS: usize = 64;
 
 /// Largest side of the observation's height map, cells.
 pub const MAX_MAP_SIDE: usize = 256;
