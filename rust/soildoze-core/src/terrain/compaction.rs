@@ -6,8 +6,19 @@
 //! (VCL) at that stress is pushed onto it, permanently; a layer on or below the line only
 //! answers elastically, along the recompression slope, which [`elastic_settlement`] reports
 //! without changing the grid. Void ratio and thickness change together: solids never do.
+//!
+//! Under a footprint the stress falls steeply with depth, so a stratum is cut into pieces
+//! of at most [`SUB_LAYER_M`] where the load reaches it, each compacting at its own middle;
+//! the pieces the load left unchanged are joined again. Without that, one 0.35 m stratum of
+//! clay under a descending cut ended at void ratio 0.95 on the cut's floor where the same
+//! clay in 2 cm strata ended at 0.75 (`tests/compaction.rs`; now 0.76 and 0.75).
+//!
+//! What it is: a one-dimensional `e - ln(sigma_v)` line on the vertical stress, not a
+//! critical-state model on the mean effective stress; unloading does not rebound along
+//! `kappa` in the grid, and the blade's load bears on its plate's strip (width times plate
+//! thickness) rather than its contact area. Those are left for later.
 
-use super::grid::Grid;
+use super::grid::{Grid, Layer};
 use crate::soil::state::moist_unit_weight;
 use crate::soil::SoilMaterial;
 
@@ -139,6 +150,7 @@ pub fn compact_cell(
     }
     let b = footprint_width_m;
     grid.edit_column(i, |col| {
+        let groups = split_loaded_layers(col, applied_pa, b, models);
         let (mut depth, mut weight, mut change) = (0.0, 0.0, 0.0);
         for layer in col.iter_mut().rev() {
             let m = layer.material as usize;
@@ -169,8 +181,78 @@ pub fn compact_cell(
             depth += layer.thickness;
             weight += own;
         }
+        rejoin_pieces(col, &groups);
         change
     })
+}
+
+/// Largest piece a stratum is cut into where the load reaches it, m: the stress falls
+/// steeply under a narrow footprint, so a thick stratum evaluated at its middle alone would
+/// compact far less than the same soil split into thin strata. Pieces of this size make
+/// the result independent of how the strata were declared, to the stress's change over
+/// one piece.
+pub const SUB_LAYER_M: f64 = 0.02;
+
+/// Cuts the layers of `col` (bottom first) that lie where a footprint's spreading stress
+/// still reaches their material's `min_stress_pa` into pieces of at most [`SUB_LAYER_M`]
+/// (never thinner than the material's `min_layer_height_m`); solids, void ratios and flags
+/// are kept. A uniform load (infinite width) does not fall with depth and splits nothing.
+/// Returns, bottom first, each original layer and the number of pieces it became.
+fn split_loaded_layers(
+    col: &mut Vec<Layer>,
+    applied_pa: f64,
+    b: f64,
+    models: &[CompactionModel],
+) -> Vec<(Layer, usize)> {
+    let mut out: Vec<Layer> = Vec::with_capacity(col.len());
+    let mut groups = Vec::with_capacity(col.len());
+    let mut depth = 0.0;
+    // Top first: the depth of each layer's top is known on the way down.
+    for layer in col.iter().rev() {
+        let model = &models[layer.material as usize];
+        let size = SUB_LAYER_M.max(model.min_layer_height_m);
+        let reached = b.is_finite() && load_stress(applied_pa, b, depth) >= model.min_stress_pa;
+        let pieces = if reached { (layer.thickness / size).floor().max(1.0) as usize } else { 1 };
+        for _ in 0..pieces {
+            out.push(Layer { thickness: layer.thickness / pieces as f64, ..*layer });
+        }
+        groups.push((*layer, pieces));
+        depth += layer.thickness;
+    }
+    out.reverse();
+    groups.reverse();
+    *col = out;
+    groups
+}
+
+/// Undoes [`split_loaded_layers`] where the load left pieces as they were: a layer none of
+/// whose pieces compacted is restored exactly, and the unchanged pieces of a layer that
+/// compacted only in part are joined, so splitting costs layers only where compaction acted.
+fn rejoin_pieces(col: &mut Vec<Layer>, groups: &[(Layer, usize)]) {
+    let mut out: Vec<Layer> = Vec::with_capacity(groups.len());
+    let mut at = 0;
+    for &(original, n) in groups {
+        let pieces = &col[at..at + n];
+        at += n;
+        if pieces.iter().all(|p| p.void_ratio == original.void_ratio) {
+            out.push(original);
+            continue;
+        }
+        let mut run: Option<Layer> = None;
+        for p in pieces {
+            match &mut run {
+                Some(r) if r.void_ratio == p.void_ratio && p.void_ratio == original.void_ratio => {
+                    r.thickness += p.thickness;
+                }
+                _ => {
+                    out.extend(run.take());
+                    run = Some(*p);
+                }
+            }
+        }
+        out.extend(run);
+    }
+    *col = out;
 }
 
 /// The reversible settlement of column `i` under `applied_pa` on a footprint of least
