@@ -3,7 +3,11 @@
 ``python training/train.py --env SoilDoze-v0 --algo ppo --timesteps 200000 --seed 0``
 
 Hyperparameters come from ``training/hyperparams/<algo>.yml``, keyed by env id (a missing
-id is an error). Each run gets its own numbered folder under ``--log-dir`` with its config
+id is an error), in rl-zoo3's format: ``python -m rl_zoo3.train --algo ppo --env SoilDoze-v0
+--gym-packages soildoze -conf training/hyperparams/ppo.yml`` reads the same files with the
+same meaning (``n_timesteps`` the budget, ``n_envs``, ``policy``, ``normalize``,
+``policy_kwargs``, ``env_kwargs``, ``lin_<value>`` schedules; the rest goes to the
+algorithm). Each run gets its own numbered folder under ``--log-dir`` with its config
 frozen (``config.yml``), TensorBoard logs, checkpoints, the evaluation log of an
 ``EvalCallback`` on a separate env (``evaluations.npz``) and the final model.
 """
@@ -41,6 +45,12 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
     if env_id not in table:
         raise SystemExit(f"{path}: no entry for env id {env_id!r}; expected one of {sorted(table)}")
     params = dict(table[env_id])
+    if not isinstance(params.get("n_timesteps"), int | float) or params["n_timesteps"] < 1:
+        raise SystemExit(
+            f"{path}: {env_id}.n_timesteps: expected a positive number of steps (rl-zoo3 "
+            f"needs it), got {params.get('n_timesteps')!r}"
+        )
+    params["n_timesteps"] = int(params["n_timesteps"])
     for key in ("policy_kwargs", "normalize"):
         if isinstance(params.get(key), str):
             # "dict(net_arch=[...])" as rl-zoo writes it, parsed without eval.
@@ -139,7 +149,9 @@ def main(argv: list[str] | None = None) -> Path:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="SoilDoze-v0", choices=sorted(soildoze.ENV_IDS))
     p.add_argument("--algo", default="ppo", choices=sorted(ALGOS))
-    p.add_argument("--timesteps", type=int, default=200_000)
+    p.add_argument(
+        "--timesteps", type=int, default=None, help="override the YAML's n_timesteps"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="override the YAML's n_envs")
     p.add_argument("--device", default="cpu")
@@ -149,6 +161,8 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     params = load_hyperparams(args.algo, args.env)
+    timesteps = args.timesteps or params.pop("n_timesteps")
+    params.pop("n_timesteps", None)
     n_envs = args.n_envs or int(params.pop("n_envs", 1))
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
@@ -158,7 +172,7 @@ def main(argv: list[str] | None = None) -> Path:
     frozen = {
         "env": args.env,
         "algo": args.algo,
-        "timesteps": args.timesteps,
+        "timesteps": timesteps,
         "seed": args.seed,
         "n_envs": n_envs,
         "device": args.device,
@@ -205,13 +219,13 @@ def main(argv: list[str] | None = None) -> Path:
         CheckpointCallback(save_freq=max(5 * per_call, 1), save_path=str(run / "checkpoints")),
     ]
     start = time.perf_counter()
-    model.learn(args.timesteps, callback=callbacks, progress_bar=not args.no_progress)
+    model.learn(timesteps, callback=callbacks, progress_bar=not args.no_progress)
     wall = time.perf_counter() - start
     model.save(run / "model")
     if normalize:
         env.save(str(run / FINAL_STATS))
     (run / "wall_time_s.txt").write_text(f"{wall:.1f}\n")
-    print(f"trained {args.timesteps} steps in {wall:.0f} s: {run}")
+    print(f"trained {timesteps} steps in {wall:.0f} s: {run}")
     return run
 
 

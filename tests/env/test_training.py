@@ -94,11 +94,53 @@ def test_rl_zoo_entries_parse_and_bad_ones_name_the_field() -> None:
     assert train.normalize_options(False, where) == {}
     with pytest.raises(SystemExit, match="SoilDoze-v0.normalize: expected .* got {'clip': 5}"):
         train.normalize_options({"clip": 5}, where)
-    # Every entry of the shipped files parses.
+    # Every entry of the shipped files parses, with the budget rl-zoo3 requires.
     for algo in ("ppo", "sac"):
         for env_id in yaml.safe_load((TRAINING / "hyperparams" / f"{algo}.yml").read_text()):
             params = train.load_hyperparams(algo, env_id)
             assert params["policy_kwargs"]["net_arch"], (algo, env_id)
+            assert isinstance(params["n_timesteps"], int) and params["n_timesteps"] > 0
+    assert train.load_hyperparams("ppo", "SoilDoze-v0")["n_timesteps"] == 1_200_000
+
+
+def test_rl_zoo3_trains_from_the_project_hyperparameter_file(tmp_path: Path) -> None:
+    # The README's command, with a budget of one PPO rollout (8 envs x 256 steps).
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rl_zoo3.train",
+            "--algo",
+            "ppo",
+            "--env",
+            "SoilDoze-v0",
+            "--gym-packages",
+            "soildoze",
+            "-conf",
+            str(TRAINING / "hyperparams" / "ppo.yml"),
+            "-n",
+            "2048",
+            "-f",
+            str(tmp_path / "logs"),
+            "--seed",
+            "0",
+            "--device",
+            "cpu",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / "logs" / "ppo" / "SoilDoze-v0_1"
+    assert (run / "SoilDoze-v0.zip").stat().st_size > 10_000
+    # It applied the file's entry: the reward scaling and the budget.
+    assert (run / "SoilDoze-v0" / "vecnormalize.pkl").exists()
+    # rl-zoo3 freezes the entry it used as a YAML OrderedDict (its own file: trusted).
+    config = yaml.unsafe_load((run / "SoilDoze-v0" / "config.yml").read_text())
+    assert config["n_envs"] == 8 and config["n_timesteps"] == 1_200_000
+    assert config["normalize"] == "dict(norm_obs=False, norm_reward=True)"
+    assert "Overwriting n_timesteps with n=2048" in out.stdout
 
 
 def test_evaluate_scales_observations_as_the_model_was_trained(tmp_path: Path) -> None:

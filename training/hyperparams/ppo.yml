@@ -1,4 +1,7 @@
-# PPO hyperparameters per env id (rl-zoo style). A missing id is an error.
+# PPO hyperparameters per env id, in rl-zoo3's format: `python -m rl_zoo3.train --algo ppo
+# --env SoilDoze-v0 --gym-packages soildoze -conf training/hyperparams/ppo.yml` and
+# training/train.py read the same file. A missing id is an error. n_timesteps is the
+# training budget (both take -n / --timesteps over it).
 # SoilDoze-v0: the reward scaled by its running return (the progress reward is a few
 # thousandths per step); a small initial action noise (std 0.08), as a random walk of the
 # grade-hold target digs trenches; the learning rate falling linearly to 0, which settles
@@ -6,6 +9,7 @@
 # the grade: 88 % of the scripted return on held-out terrain, against 76 % at a constant
 # 3e-4 and gamma 0.99. Scaling the observations too made it worse (README, "Training").
 SoilDoze-v0:
+  n_timesteps: 1200000
   n_envs: 8
   policy: MlpPolicy
   normalize: "dict(norm_obs=False, norm_reward=True)"
@@ -21,6 +25,7 @@ SoilDoze-v0:
 # The point-mass carrier's lane: reward scaling only, initial action noise std 0.22 (the
 # settings of its figures in README, "Training").
 SoilDozeBlade-v0:
+  n_timesteps: 1200000
   n_envs: 8
   policy: MlpPolicy
   normalize: "dict(norm_obs=False, norm_reward=True)"
@@ -33,8 +38,10 @@ SoilDozeBlade-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
-# The loader with particles: SoilDoze-v0's settings, fewer envs (untuned).
+# The loader with particles: SoilDoze-v0's settings, fewer envs, train.py's former
+# default budget (untuned).
 SoilDozeParticles-v0:
+  n_timesteps: 200000
   n_envs: 2
   policy: MlpPolicy
   normalize: "dict(norm_obs=False, norm_reward=True)"
