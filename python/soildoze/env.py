@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from soildoze import state as _state
 from soildoze._core import InvalidAction, Sim
 
 #: Keyword arguments of ``gym.make`` that are not scene overrides.
@@ -43,17 +44,32 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (``soildoze.InvalidAction``) and leave the state unchanged.
 
     ## Observation Space
-    A flat ``float32`` vector (so MLP policies take it as it is; a CNN would want an
-    image) of length ``16 * 8 + 10``, every entry clipped to [-2, 2]:
+    ``Box(-2, 2, (138,), float32)``: a flat vector (so MLP policies take it as it is; a
+    CNN would want an image), every entry clipped to [-2, 2]. First the height map, 16
+    rows along travel by 8 columns across, row-major; then the proprioception, named by
+    ``soildoze.PROPRIO_NAMES`` (``soildoze.proprio_index(name)`` finds one from the end,
+    whatever the map's size). On the default scenes (``task.map_ahead = 16``,
+    ``task.map_across = 8``, ``task.map_spacing_m = 0.25``, ``task.map_behind_m = 0.5``):
 
-    - ``obs[:128]``: the height map, row-major (16 along travel, 8 across), of the
-      surface elevation relative to the target grade, m: from 0.5 m behind the cutting
-      edge to 3.25 m ahead every 0.25 m, and evenly across the blade's 2.13 m.
-    - ``obs[128:]``: the edge's height above the ground just ahead (m), above the target
-      (m), the pitch (rad), the lift rate (m/s), the pitch rate (rad/s), the speed over
-      the commanded speed, the soil's resistance over the drawbar pull, the soil's
-      force along travel and up over the drawbar pull, and the tracks' mean slip (0 on
-      the point-mass carrier).
+    | index | name                | min | max | unit  | what                                 |
+    |-------|---------------------|-----|-----|-------|--------------------------------------|
+    | 0-127 | height map          | -2  | 2   | m     | the surface minus the target grade   |
+    | 128   | edge_above_ground_m | -2  | 2   | m     | edge over the ground 0.1 m ahead     |
+    | 129   | edge_above_target_m | -2  | 2   | m     | edge over the target grade           |
+    | 130   | pitch_rad           | -2  | 2   | rad   | blade pitch (+: top tipped forward)  |
+    | 131   | lift_rate_m_s       | -2  | 2   | m/s   | the edge's lift rate                 |
+    | 132   | pitch_rate_rad_s    | -2  | 2   | rad/s | the blade's pitch rate               |
+    | 133   | speed_ratio         | -2  | 2   | 1     | speed / commanded speed              |
+    | 134   | resistance_ratio    | -2  | 2   | 1     | resistance along travel / pull       |
+    | 135   | force_x_ratio       | -2  | 2   | 1     | soil force along travel / pull       |
+    | 136   | force_z_ratio       | -2  | 2   | 1     | soil force upwards / pull            |
+    | 137   | track_slip          | -2  | 2   | 1     | the tracks' mean slip (0: no tracks) |
+
+    Height map entry ``obs[8 * i + j]`` is the surface elevation minus the target grade at
+    ``0.25 * i - 0.5`` m ahead of the cutting edge (row i = 0-15) and at ``y = -w / 2 + w
+    * j / 7`` across it (column j = 0-7; w the blade's width, 2.13 m on the loader, 2 m on
+    the point-mass carrier). "pull" is the drawbar pull, ``task.max_drawbar_pull_n`` (30
+    kN); resistance is the soil's force against travel, 0 when it pushes the blade on.
 
     ## Rewards
     ``reward_progress`` (the reduction of the volume error ``sum |h - target| dA`` over
@@ -79,7 +95,10 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     overrides a scene value by key or dotted path (``cell_size_m=0.05``,
     ``particles=True``, ``erosion=True``, ``vehicle=False``, ``task.speed_m_s=1.0``);
     ``**{"task.random_soils": "sand,loam,clay"}`` draws each episode's soil from the
-    presets by its seed.
+    presets by its seed. A ``soil`` that is neither a preset nor a file raises
+    ``soildoze.MaterialError`` naming both forms; ``render_mode="human"`` needs pygame-ce
+    (``pip install 'soildoze[render]'``; without it ``gymnasium.error.DependencyNotInstalled``
+    says so).
 
     ## Info
     ``reward_*``; ``blade_force_n`` (tool on soil, world, N); ``soil_solid_volume_m3``
@@ -89,6 +108,23 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (``soil_material``, ``soil_friction_angle_rad``, ``soil_cohesion_pa``,
     ``soil_unit_weight_n_m3``, ``soil_void_ratio``, ``soil_relative_density``);
     ``volume_error_m3``, ``rms_error_m``, ``speed_m_s``, ``stalled``, ``edge_m``.
+
+    ## Episode State
+    ``get_state()`` returns the episode's state as versioned bytes and ``set_state``
+    restores it; ``copy.deepcopy(env)`` and ``pickle`` go through them, so a copy steps
+    on byte for byte as the original would. The core is deterministic, so the state is
+    what determines the episode (the scene, its soil and overrides, the terrain seed, the
+    actions since the reset, the env's random stream for later resets) and restoring
+    replays the actions in Rust: it costs the steps taken so far (about 0.1 ms each), in
+    exchange for a state of 16 bytes per step and no snapshot format to keep in step with
+    the core (``soildoze.state``).
+
+    ## Version History
+    - v0: the first version: the compact track loader of ``envs/vehicles/ctl.toml`` on
+      a 16 m lane, the 138-value observation above, the progress, stall and effort
+      rewards, the 600-step ``TimeLimit``. Episode state (``get_state``, ``set_state``,
+      ``deepcopy``, ``pickle``) came later without a version change: it changes no
+      trajectory.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 15}
@@ -108,6 +144,18 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"render_mode: expected one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
+        if render_mode == "human":
+            _import_pygame()  # fail here, with the install command, not at the first frame
+        self._init_kwargs: dict[str, Any] = {
+            "scene": scene,
+            "soil": soil,
+            "render_mode": render_mode,
+            "render_width": render_width,
+            "render_height": render_height,
+            **overrides,
+        }
+        self._soil = soil
+        self._overrides = dict(overrides)
         self._sim = Sim(scene, soil, 0, **overrides)
         self.render_mode = render_mode
         self._render_size = (render_width, render_height)
@@ -158,8 +206,7 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         frame = self._sim.render(*self._render_size)
         if self.render_mode == "rgb_array":
             return frame
-        import pygame  # noqa: PLC0415 (optional dependency, only for human rendering)
-
+        pygame = _import_pygame()
         if self._window is None:
             pygame.init()
             self._window = pygame.display.set_mode(self._render_size)
@@ -172,7 +219,74 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def close(self) -> None:
         """Closes the window, if any."""
         if self._window is not None:
-            import pygame  # noqa: PLC0415
-
-            pygame.display.quit()
+            _import_pygame().display.quit()
             self._window = None
+
+    def get_state(self) -> bytes:
+        """The episode's state, as versioned bytes for :meth:`set_state`.
+
+        Holds the scene's identity (name, soil, overrides, a digest of the resolved
+        scene), the terrain seed of the last reset, the actions since then and the env's
+        random stream for later resets; 16 bytes per step plus a small header
+        (``soildoze.state``).
+
+        Returns:
+            The state. The ``TimeLimit`` wrapper of ``gym.make`` counts its own steps:
+            copy the wrapped env (``copy.deepcopy``, ``pickle``) to keep its count too.
+        """
+        header = _state.scene_header(self._sim, self._soil, self._overrides)
+        header["episode_seed"] = self._sim.episode_seed
+        header["rng"] = _state.rng_state(self._np_random)
+        header["rng_seed"] = self._np_random_seed
+        return _state.encode(header, self._sim.actions)
+
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from :meth:`get_state` of an env of the same scene.
+
+        Resets with the state's terrain seed and replays its actions in Rust: the result
+        is the saved episode bit for bit, and the restore costs the steps it had taken
+        (about 0.1 ms each on SoilDoze-v0). Restoring into an env that ``gym.make`` has
+        wrapped but not reset needs a ``reset()`` first, as any step does.
+
+        Args:
+            state: bytes from :meth:`get_state`.
+
+        Raises:
+            soildoze.InvalidArgument: (a ``ValueError``) the bytes are no state, of
+                another layout or soildoze version, or of another scene, soil or
+                overrides; the message names what differs. The env is unchanged then.
+        """
+        header, actions = _state.decode(
+            state, _state.scene_header(self._sim, self._soil, self._overrides)
+        )
+        self._sim.replay(int(header["episode_seed"]), actions)
+        self._np_random = _state.rng_from(header["rng"])
+        self._np_random_seed = header["rng_seed"]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickles the env's attributes, the native episode as :meth:`get_state`'s bytes."""
+        attrs = {k: v for k, v in self.__dict__.items() if k not in ("_sim", "_window")}
+        attrs["_sim_state"] = self.get_state()
+        return attrs
+
+    def __setstate__(self, attrs: dict[str, Any]) -> None:
+        """Rebuilds the env from its arguments, then restores the episode."""
+        attrs = dict(attrs)
+        saved = attrs.pop("_sim_state")
+        kwargs = dict(attrs["_init_kwargs"])
+        self.__dict__.update(attrs)
+        self._sim = Sim(kwargs.pop("scene"), kwargs.pop("soil"), 0, **self._overrides)
+        self._window = None
+        self.set_state(saved)
+
+
+def _import_pygame() -> Any:
+    """The pygame module (pygame-ce), or ``DependencyNotInstalled`` saying how to get it."""
+    try:
+        import pygame  # noqa: PLC0415 (optional dependency, only for human rendering)
+    except ImportError as e:
+        raise gym.error.DependencyNotInstalled(
+            'render_mode="human" needs pygame-ce, which is not installed: run '
+            "pip install 'soildoze[render]' (or pip install pygame-ce)"
+        ) from e
+    return pygame

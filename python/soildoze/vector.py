@@ -11,7 +11,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from soildoze._core import InvalidAction, SimBatch
+from soildoze import state as _state
+from soildoze._core import InvalidAction, InvalidArgument, SimBatch
 
 _VectorStep = tuple[
     NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
@@ -28,6 +29,13 @@ class SoilDozeVectorEnv(VectorEnv):
     resets that sub-env, ignoring its action, and returns its first observation with
     reward 0. Truncation after ``max_episode_steps`` (the registration's, 600) is counted
     here, as the single env's ``TimeLimit`` does.
+
+    ``get_state(i)`` and ``set_state(i, state)`` save and restore sub-env ``i``'s episode
+    as the single env's ``get_state`` does (bytes of ``soildoze.state``: the terrain seed
+    and the actions since the reset, replayed in Rust on restore, plus the sub-env's
+    random stream and step count); ``copy.deepcopy`` and ``pickle`` of the vector env go
+    through them. The episodes are recorded in the core, so this holds however the batch
+    was stepped (``soildoze.sb3.NativeVecEnv`` included).
 
     Args:
         scene: scene name or path (as for the single env).
@@ -55,11 +63,21 @@ class SoilDozeVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError(f"render_mode: expected None for the vector env, got {render_mode!r}")
         threads = num_threads if num_threads is not None else min(num_envs, os.cpu_count() or 1)
+        self._init_kwargs: dict[str, Any] = {
+            "scene": scene,
+            "num_envs": num_envs,
+            "num_threads": num_threads,
+            "max_episode_steps": max_episode_steps,
+            "soil": soil,
+            **overrides,
+        }
         self._batch = SimBatch(scene, num_envs, threads, soil, 0, **overrides)
         self.num_envs = num_envs
         single = gym.make("SoilDoze-v0", scene=scene, soil=soil, **overrides)
         self.single_observation_space = single.observation_space
         self.single_action_space = single.action_space
+        # The scene's identity as a single env of it states it: the states are alike.
+        self._scene_header = _state.scene_header(single.unwrapped.sim, soil, overrides)
         single.close()
         batch_space = gym.vector.utils.batch_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -123,3 +141,62 @@ class SoilDozeVectorEnv(VectorEnv):
         truncated[self._needs_reset] = False
         self._needs_reset = terminated | truncated
         return obs, rewards, terminated, truncated, info
+
+    def get_state(self, index: int) -> bytes:
+        """Sub-env ``index``'s episode state, as versioned bytes for :meth:`set_state`.
+
+        The layout of the single env's ``get_state`` (``soildoze.state``), with the
+        sub-env's step count and whether it ended (so it resets at the next step).
+        """
+        i = self._index(index)
+        seed, actions = self._batch.episode(i)
+        header = {
+            **self._scene_header,
+            "episode_seed": seed,
+            "rng": _state.rng_state(self._rngs[i]),
+            "rng_seed": None,
+            "elapsed": int(self._elapsed[i]),
+            "ended": bool(self._needs_reset[i]),
+        }
+        return _state.encode(header, actions)
+
+    def set_state(self, index: int, state: bytes) -> None:
+        """Restores sub-env ``index`` from :meth:`get_state` of a vector env of the scene.
+
+        Replays the state's actions from its terrain seed in Rust (the cost of the steps
+        it had taken); the other sub-envs are untouched.
+
+        Raises:
+            soildoze.InvalidArgument: (a ``ValueError``) ``index`` is out of range, or the
+                bytes are no state or of another version, scene, soil or overrides.
+        """
+        i = self._index(index)
+        header, actions = _state.decode(state, self._scene_header)
+        self._batch.replay_one(i, int(header["episode_seed"]), actions)
+        self._rngs[i] = _state.rng_from(header["rng"]) or seeding.np_random(None)[0]
+        self._elapsed[i] = int(header.get("elapsed", len(actions)))
+        self._needs_reset[i] = bool(header.get("ended", False))
+
+    def _index(self, index: int) -> int:
+        if not 0 <= index < self.num_envs:
+            raise InvalidArgument(f"index: expected an index below {self.num_envs}, got {index}")
+        return int(index)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickles the env's attributes, each sub-env as :meth:`get_state`'s bytes."""
+        attrs = {k: v for k, v in self.__dict__.items() if k != "_batch"}
+        attrs["_sub_env_states"] = [self.get_state(i) for i in range(self.num_envs)]
+        return attrs
+
+    def __setstate__(self, attrs: dict[str, Any]) -> None:
+        """Rebuilds the batch from its arguments, then restores every sub-env."""
+        attrs = dict(attrs)
+        states = attrs.pop("_sub_env_states")
+        self.__dict__.update(attrs)
+        kw = dict(self._init_kwargs)
+        n, threads = kw.pop("num_envs"), kw.pop("num_threads")
+        threads = threads if threads is not None else min(n, os.cpu_count() or 1)
+        kw.pop("max_episode_steps")
+        self._batch = SimBatch(kw.pop("scene"), n, threads, kw.pop("soil"), 0, **kw)
+        for i, saved in enumerate(states):
+            self.set_state(i, saved)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -87,6 +88,39 @@ def test_overrides_and_bad_kwargs() -> None:
         gym.make("SoilDoze-v0", cell_size_m=-1.0)
     with pytest.raises(ValueError, match="render_mode"):
         gym.make("SoilDoze-v0", render_mode="bogus")
+
+
+def test_a_missing_pygame_names_the_extra_that_installs_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame raises ImportError
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r"pip install 'soildoze\[render\]'"):
+        gym.make("SoilDoze-v0", render_mode="human")
+    # rgb_array needs no pygame.
+    env = gym.make("SoilDoze-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    assert env.render().shape == (128, 640, 3)
+
+
+def test_a_soil_that_is_no_preset_nor_file_names_both_forms(tmp_path: Path) -> None:
+    presets = sorted(
+        p.split("/")[1][: -len(".toml")] for p in soildoze.asset_paths() if p.startswith("soils/")
+    )
+    for make in (
+        lambda soil: gym.make("SoilDoze-v0", soil=soil),
+        lambda soil: gym.make_vec(
+            "SoilDoze-v0", num_envs=2, vectorization_mode="vector_entry_point", soil=soil
+        ),
+    ):
+        with pytest.raises(soildoze.MaterialError) as err:
+            make("mud")
+        message = str(err.value)
+        assert message.startswith("mud: material: expected a soil preset (")
+        assert ", ".join(presets) in message and "path of a material TOML file" in message
+        assert isinstance(err.value, soildoze.SceneError)
+    # Both forms work: a preset by name in any case, a material file by its path.
+    (tmp_path / "mud.toml").write_text(soildoze.asset("soils/loam.toml"))
+    for soil in ("LOAM", str(tmp_path / "mud.toml")):
+        _, info = gym.make("SoilDoze-v0", soil=soil).reset(seed=0)
+        assert info["soil_cohesion_pa"] > 0.0, soil
 
 
 def _rollout(seed: int, env_id: str = "SoilDoze-v0") -> str:

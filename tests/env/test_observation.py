@@ -38,3 +38,39 @@ def test_bad_names_and_lengths_are_refused():
         proprio_index("edge_height")
     with pytest.raises(ValueError, match="obs_len"):
         proprio_index("pitch_rad", obs_len=4)
+
+
+def test_the_env_docstring_table_names_every_observation_entry_in_order():
+    env = soildoze.SoilDozeEnv()
+    doc = soildoze.SoilDozeEnv.__doc__
+    section = doc.split("## Observation Space")[1].split("## ")[0]
+    rows = [
+        [cell.strip() for cell in line.strip().strip("|").split("|")]
+        for line in section.splitlines()
+        if line.strip().startswith("|") and not line.strip().startswith("|--")
+    ][1:]  # the header row
+    (index, name, lo, hi, unit, _), *proprio = rows
+    n_map = env.sim.map_shape[0] * env.sim.map_shape[1]
+    assert (index, name) == (f"0-{n_map - 1}", "height map") and unit == "m"
+    # The proprioception rows: exactly PROPRIO_NAMES, in order, at their indices.
+    assert [r[1] for r in proprio] == list(PROPRIO_NAMES)
+    assert [int(r[0]) for r in proprio] == [
+        proprio_index(n, env.sim.observation_len) for n in PROPRIO_NAMES
+    ]
+    assert int(proprio[-1][0]) + 1 == env.observation_space.shape[0]
+    # Bounds are the space's; units are the ones the names carry.
+    space = env.observation_space
+    for r in rows:
+        assert (float(r[2]), float(r[3])) == (float(space.low.min()), float(space.high.max()))
+    suffix_unit = {"_m": "m", "_rad": "rad", "_m_s": "m/s", "_rad_s": "rad/s"}
+    for r in proprio:
+        unit = next(
+            (
+                u
+                for s, u in sorted(suffix_unit.items(), key=lambda kv: -len(kv[0]))
+                if r[1].endswith(s)
+            ),
+            "1",
+        )
+        assert r[4] == unit, r
+    assert "## Version History" in doc and "- v0:" in doc.split("## Version History")[1]

@@ -161,3 +161,42 @@ fn a_scene_extends_its_base_and_states_only_what_differs() {
         other => panic!("expected a scene error, got {other:?}"),
     }
 }
+
+#[test]
+fn a_replayed_episode_is_the_original_bit_for_bit() {
+    for machine in [true, false] {
+        let scene = load(machine);
+        let mut task = GradingTask::new(&scene, 11, None).unwrap();
+        // Out-of-range commands are logged clipped; the replay steps what was applied.
+        let actions = (0..40).map(|k| [((k * 7 % 11) as f64 - 5.0) / 3.0, ((k % 5) as f64 - 2.0) / 2.0]);
+        for a in actions {
+            task.step(a);
+        }
+        assert_eq!(task.seed(), 11);
+        assert_eq!(task.actions().len(), 40);
+        assert!(task.actions().iter().flatten().all(|v| (-1.0..=1.0).contains(v)));
+        let mut copy = GradingTask::replay(&scene, task.seed(), task.actions(), None).unwrap();
+        let (mut a, mut b) = (vec![0.0; task.observation_len()], vec![0.0; task.observation_len()]);
+        for k in 0..20 {
+            task.observe(&mut a);
+            copy.observe(&mut b);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "machine {machine}: observation {k} differs");
+            let (sa, sb) = (task.step([0.3, -0.1]), copy.step([0.3, -0.1]));
+            assert_eq!(sa.reward.total().to_bits(), sb.reward.total().to_bits());
+        }
+        assert_eq!(task.world.grid.surface(), copy.world.grid.surface());
+    }
+}
+
+#[test]
+fn a_soil_that_is_neither_a_preset_nor_a_file_names_both_forms() {
+    let mut scene = load(true);
+    scene.replace_soil("mud");
+    let err = GradingTask::new(&scene, 0, None).expect_err("mud is no soil").to_string();
+    for part in
+        ["mud: material:", "clay, gravel, loam, sand", "path of a material TOML file", "no file at mud"]
+    {
+        assert!(err.contains(part), "{part:?} not in {err:?}");
+    }
+}

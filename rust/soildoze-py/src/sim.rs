@@ -109,6 +109,27 @@ fn info_columns<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
+/// An (n, 2) float64 array of actions as rows, refusing a wrong shape or a non-finite value.
+fn action_rows(py: Python<'_>, actions: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 2]>> {
+    let a = actions.as_array();
+    if a.shape()[1] != 2 {
+        let got = format!("shape {:?}", a.shape());
+        return Err(errors::to_py(py, SimError::invalid("actions", "shape (n, 2)", got)));
+    }
+    if let Some(v) = a.iter().find(|v| !v.is_finite()) {
+        return Err(errors::to_py(py, SimError::invalid("actions", "finite values", v)));
+    }
+    Ok(a.outer_iter().map(|r| [r[0], r[1]]).collect())
+}
+
+/// Actions as an (n, 2) float64 array.
+fn actions_array<'py>(py: Python<'py>, actions: &[[f64; 2]]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let flat: Vec<f64> = actions.iter().flatten().copied().collect();
+    let arr = numpy::ndarray::Array2::from_shape_vec((actions.len(), 2), flat)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(PyArray2::from_owned_array(py, arr))
+}
+
 impl PySim {
     fn observe<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
         let mut buf = vec![0.0; self.task.observation_len()];
@@ -190,6 +211,30 @@ impl PySim {
         })?;
         let d = info_dict(py, &info)?;
         Ok((self.observe(py), step.reward.total(), step.terminated, d))
+    }
+
+    /// The terrain seed of the episode (the last `reset`'s).
+    #[getter]
+    fn episode_seed(&self) -> u64 {
+        self.task.seed()
+    }
+
+    /// The actions applied since the reset, clipped to [-1, 1], as an (n, 2) float64 array.
+    #[getter]
+    fn actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        actions_array(py, self.task.actions())
+    }
+
+    /// Resets with terrain `seed` and steps `actions` (n, 2): the state, bit for bit, of
+    /// the episode that was reset and stepped so (the core is deterministic). Costs one
+    /// step per action, run with the GIL released; on an error the state is unchanged.
+    fn replay(&mut self, py: Python<'_>, seed: u64, actions: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let acts = action_rows(py, &actions)?;
+        let (scene, base) = (&self.scene, self.base_dir.clone());
+        let task = guarded(py, "replay", || GradingTask::replay(scene, seed, &acts, base.as_deref()))?
+            .map_err(|e| errors::to_py(py, e))?;
+        self.task = task;
+        Ok(())
     }
 
     /// A top-down frame (height, width, 3) uint8: terrain shaded and coloured by cut (red)
@@ -320,6 +365,16 @@ pub struct PySimBatch {
     batch: TaskBatch,
 }
 
+impl PySimBatch {
+    /// Episode `index`, or `InvalidArgument` naming the valid range.
+    fn task_at(&self, py: Python<'_>, index: usize) -> PyResult<&GradingTask> {
+        self.batch.tasks.get(index).ok_or_else(|| {
+            let expected = format!("an index below {}", self.batch.tasks.len());
+            errors::to_py(py, SimError::invalid("index", &expected, index))
+        })
+    }
+}
+
 #[pymethods]
 impl PySimBatch {
     /// `num_envs` episodes of `scene` on `num_threads` workers; episode `i` starts from
@@ -352,12 +407,30 @@ impl PySimBatch {
 
     /// Resets one episode with terrain seed `seed`.
     fn reset_one(&mut self, py: Python<'_>, index: usize, seed: u64) -> PyResult<()> {
-        if index >= self.batch.tasks.len() {
-            let expected = format!("an index below {}", self.batch.tasks.len());
-            return Err(errors::to_py(py, SimError::invalid("index", &expected, index)));
-        }
+        self.task_at(py, index)?;
         let batch = &mut self.batch;
         guarded(py, "reset_one", || batch.reset_one(index, seed))?.map_err(|e| errors::to_py(py, e))
+    }
+
+    /// Episode `index`'s terrain seed and its actions since that reset, clipped, (n, 2).
+    fn episode<'py>(&self, py: Python<'py>, index: usize) -> PyResult<(u64, Bound<'py, PyArray2<f64>>)> {
+        let task = self.task_at(py, index)?;
+        Ok((task.seed(), actions_array(py, task.actions())?))
+    }
+
+    /// Puts episode `index` in the state of one reset with `seed` and stepped with
+    /// `actions` (n, 2), as `Sim.replay` does; the other episodes are untouched.
+    fn replay_one(
+        &mut self,
+        py: Python<'_>,
+        index: usize,
+        seed: u64,
+        actions: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<()> {
+        self.task_at(py, index)?;
+        let acts = action_rows(py, &actions)?;
+        let batch = &mut self.batch;
+        guarded(py, "replay_one", || batch.replay_one(index, seed, &acts))?.map_err(|e| errors::to_py(py, e))
     }
 
     /// Resets episode `indices[k]` with terrain seed `seeds[k]`, in parallel (indices

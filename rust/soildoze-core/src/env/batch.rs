@@ -74,6 +74,14 @@ impl TaskBatch {
         Ok(())
     }
 
+    /// Puts episode `i` in the state of one reset with `seed` and stepped with `actions`
+    /// (`GradingTask::replay`); on an error it is left as it was.
+    pub fn replay_one(&mut self, i: usize, seed: u64, actions: &[[f64; 2]]) -> SimResult<()> {
+        self.tasks[i] = GradingTask::replay(&self.scene, seed, actions, self.base_dir.as_deref())?;
+        self.seeds[i] = seed;
+        Ok(())
+    }
+
     /// Resets episode `indices[k]` with `seeds[k]` for every k, in parallel (an autoreset
     /// of the episodes that ended, which would otherwise build their worlds one by one
     /// while the workers wait). On an error nothing is reset.

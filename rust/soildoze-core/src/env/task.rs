@@ -99,6 +99,11 @@ pub struct GradingTask {
     initial_error: f64,
     error: f64,
     last: StepInfo,
+    /// The terrain seed of this episode.
+    seed: u64,
+    /// The (clipped) actions since the reset, in order: with `seed` and the scene they
+    /// determine the episode's state (`GradingTask::replay`).
+    actions: Vec<[f64; 2]>,
 }
 
 impl GradingTask {
@@ -164,6 +169,8 @@ impl GradingTask {
             config,
             lane,
             lane_cells,
+            seed,
+            actions: Vec::new(),
         };
         let (volume, rms) = task.grade_errors();
         task.error = volume;
@@ -173,6 +180,32 @@ impl GradingTask {
         task.last.speed = task.carrier.speed();
         task.last.ledger = task.world.ledger();
         Ok(task)
+    }
+
+    /// The episode of `scene` with terrain from `seed` after `actions`: the same state,
+    /// bit for bit, as the episode that was reset with `seed` and stepped with them (the
+    /// core is deterministic). Costs one step per action.
+    pub fn replay(
+        scene: &Scene,
+        seed: u64,
+        actions: &[[f64; 2]],
+        base_dir: Option<&std::path::Path>,
+    ) -> SimResult<Self> {
+        let mut task = Self::new(scene, seed, base_dir)?;
+        for a in actions {
+            task.step(*a);
+        }
+        Ok(task)
+    }
+
+    /// The terrain seed the episode was reset with.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The actions since the reset (clipped to [-1, 1]), in order.
+    pub fn actions(&self) -> &[[f64; 2]] {
+        &self.actions
     }
 
     /// The blade's carrier.
@@ -211,6 +244,7 @@ impl GradingTask {
     /// Non-finite actions are the caller's to refuse (the binding raises).
     pub fn step(&mut self, action: [f64; 2]) -> StepInfo {
         let a = action.map(|v| if v.is_finite() { v.clamp(-1.0, 1.0) } else { 0.0 });
+        self.actions.push(a);
         let c = &self.config;
         let mut stalled_steps = 0;
         let mut force = [0.0; 3];

@@ -2,7 +2,7 @@
 //! constants a physics step needs, computed once.
 
 use crate::config::Scene;
-use crate::error::SimResult;
+use crate::error::{SimError, SimResult};
 use crate::soil::fee::FeeHeuristics;
 use crate::soil::state::GRAVITY;
 use crate::soil::SoilMaterial;
@@ -75,6 +75,19 @@ pub fn strata_materials(scene: &Scene, base_dir: Option<&std::path::Path>) -> Si
                     Some(dir) if std::path::Path::new(&l.material).is_relative() => dir.join(&l.material),
                     _ => std::path::PathBuf::from(&l.material),
                 };
+                if !path.exists() {
+                    // Neither form matched: say what the two forms are.
+                    return Err(SimError::Material {
+                        source_name: l.material.clone(),
+                        field: "material".into(),
+                        message: format!(
+                            "expected a soil preset ({}) or the path of a material TOML file \
+                             (such as envs/soils/sand.toml), got neither (no file at {})",
+                            SoilMaterial::preset_names().join(", "),
+                            path.display()
+                        ),
+                    });
+                }
                 SoilMaterial::from_file(&path.to_string_lossy())
             }
         })
