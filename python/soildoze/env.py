@@ -115,9 +115,10 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     on byte for byte as the original would. The core is deterministic, so the state is
     what determines the episode (the scene, its soil and overrides, the terrain seed, the
     actions since the reset, the env's random stream for later resets) and restoring
-    replays the actions in Rust: it costs the steps taken so far (about 0.1 ms each), in
-    exchange for a state of 16 bytes per step and no snapshot format to keep in step with
-    the core (``soildoze.state``).
+    replays the actions in Rust: it costs a reset and the steps taken so far (21 ms after
+    250 steps of SoilDoze-v0, 8 ms on SoilDozeBlade-v0; a particle step costs some 10 ms),
+    in exchange for a state of 16 bytes per step and no snapshot format to keep in step
+    with the core (``soildoze.state``).
 
     ## Version History
     - v0: the first version: the compact track loader of ``envs/vehicles/ctl.toml`` on
@@ -244,8 +245,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Restores a state from :meth:`get_state` of an env of the same scene.
 
         Resets with the state's terrain seed and replays its actions in Rust: the result
-        is the saved episode bit for bit, and the restore costs the steps it had taken
-        (about 0.1 ms each on SoilDoze-v0). Restoring into an env that ``gym.make`` has
+        is the saved episode bit for bit, and the restore costs a reset and the steps it
+        had taken (about 0.08 ms each on SoilDoze-v0). Restoring into an env that ``gym.make`` has
         wrapped but not reset needs a ``reset()`` first, as any step does.
 
         Args:

@@ -3,8 +3,9 @@
 The core is deterministic, so an episode's state is what determines it: the scene (its
 name, the soil and overrides it was made with, and a digest of the resolved scene), the
 terrain seed of the last reset and the actions since then. Restoring resets with the seed
-and replays the actions in Rust (``Sim.replay``), which costs the steps the episode has
-taken so far (about 0.1 ms each on SoilDoze-v0) and gives the original state bit for bit;
+and replays the actions in Rust (``Sim.replay``), which costs a reset and the steps the
+episode has taken so far (21 ms after 250 steps of SoilDoze-v0, 8 ms on SoilDozeBlade-v0,
+far more with particles) and gives the original state bit for bit;
 the state itself is small (16 bytes per step, plus a JSON header). The env's random
 stream for later resets travels with it.
 
