@@ -1,8 +1,9 @@
 """Write the README's frames: ``python training/frame.py docs/soildoze_v0.png [ENV_ID]``.
 
 The scripted baseline grades seed 0 for 150 steps (half the lane) on ``ENV_ID``
-(``SoilDoze-v0`` by default); the frame shows the terrain shaded
-and coloured by cut (red) and fill (blue) against the target, the machine and the blade.
+(``SoilDoze-v0`` by default); the frame's top view shows the terrain shaded and coloured by
+cut (red) and fill (blue) against the target, the machine and the blade, its side profile
+below the ground, the target grade, the blade and its pile along the blade's path.
 """
 
 from __future__ import annotations

@@ -164,7 +164,10 @@ class Sim:
     ) -> tuple[NDArray[np.float32], float, bool, dict[str, Any]]: ...
     def replay(self, seed: int, actions: NDArray[np.float64]) -> None:
         """Resets with terrain ``seed`` and steps ``actions`` (n, 2): that state, bit for bit."""
-    def render(self, width: int = 640, height: int = 128) -> NDArray[np.uint8]: ...
+    def render(
+        self, width: int = 640, height: int = 256, view: str = "top+side"
+    ) -> NDArray[np.uint8]:
+        """A frame (height, width, 3): ``view`` "top", "side" or "top+side" (stacked)."""
     @property
     def episode_seed(self) -> int: ...
     @property

@@ -13,7 +13,9 @@ from soildoze import state as _state
 from soildoze._core import InvalidAction, Sim
 
 #: Keyword arguments of ``gym.make`` that are not scene overrides.
-_ENV_KWARGS = ("scene", "soil", "render_mode", "render_width", "render_height")
+_ENV_KWARGS = ("scene", "soil", "render_mode", "render_width", "render_height", "render_view")
+#: What a frame shows (``render_view``): the top view, the side profile, or both stacked.
+RENDER_VIEWS = ("top+side", "top", "side")
 
 
 class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -89,16 +91,18 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     lane takes at speed).
 
     ## Arguments
-    ``gym.make("SoilDoze-v0", scene="soildoze_v0", soil=None, render_mode=None, **kw)``:
+    ``gym.make("SoilDoze-v0", scene="soildoze_v0", soil=None, render_mode=None,
+    render_width=640, render_height=256, render_view="top+side", **kw)``:
     ``scene`` a name in ``envs/`` or a path to a scene TOML; ``soil`` a preset (``sand``,
     ``loam``, ``clay``, ``gravel``) or material file for every stratum; any other keyword
     overrides a scene value by key or dotted path (``cell_size_m=0.05``,
     ``particles=True``, ``erosion=True``, ``vehicle=False``, ``task.speed_m_s=1.0``);
     ``**{"task.random_soils": "sand,loam,clay"}`` draws each episode's soil from the
-    presets by its seed. A ``soil`` that is neither a preset nor a file raises
-    ``soildoze.MaterialError`` naming both forms; ``render_mode="human"`` needs pygame-ce
-    (``pip install 'soildoze[render]'``; without it ``gymnasium.error.DependencyNotInstalled``
-    says so).
+    presets by its seed. ``render_width``, ``render_height`` (640 x 256) and
+    ``render_view`` (``"top+side"``, ``"top"``, ``"side"``) set the frame (``render``). A
+    ``soil`` that is neither a preset nor a file raises ``soildoze.MaterialError`` naming
+    both forms; ``render_mode="human"`` needs pygame-ce (``pip install
+    'soildoze[render]'``; without it ``gymnasium.error.DependencyNotInstalled`` says so).
 
     ## Info
     ``reward_*``; ``blade_force_n`` (tool on soil, world, N); ``soil_solid_volume_m3``
@@ -124,8 +128,9 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     - v0: the first version: the compact track loader of ``envs/vehicles/ctl.toml`` on
       a 16 m lane, the 138-value observation above, the progress, stall and effort
       rewards, the 600-step ``TimeLimit``. Episode state (``get_state``, ``set_state``,
-      ``deepcopy``, ``pickle``) came later without a version change: it changes no
-      trajectory.
+      ``deepcopy``, ``pickle``) and the side profile in ``rgb_array`` frames (now 640 x
+      256 by default, the top view 640 x 128 above it) came later without a version
+      change: they change no trajectory.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 15}
@@ -136,7 +141,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         soil: str | None = None,
         render_mode: str | None = None,
         render_width: int = 640,
-        render_height: int = 128,
+        render_height: int = 256,
+        render_view: str = "top+side",
         **overrides: float | int | bool | str,
     ) -> None:
         """Builds the env; see the class docstring for the arguments."""
@@ -145,6 +151,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"render_mode: expected one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
+        if render_view not in RENDER_VIEWS:
+            raise ValueError(f"render_view: expected one of {RENDER_VIEWS}, got {render_view!r}")
         if render_mode == "human":
             _import_pygame()  # fail here, with the install command, not at the first frame
         self._init_kwargs: dict[str, Any] = {
@@ -153,6 +161,7 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "render_mode": render_mode,
             "render_width": render_width,
             "render_height": render_height,
+            "render_view": render_view,
             **overrides,
         }
         self._soil = soil
@@ -160,6 +169,7 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._sim = Sim(scene, soil, 0, **overrides)
         self.render_mode = render_mode
         self._render_size = (render_width, render_height)
+        self._render_view = render_view
         n = self._sim.observation_len
         bound = np.float32(self._sim.obs_bound)
         self.observation_space = spaces.Box(-bound, bound, (n,), np.float32)
@@ -200,11 +210,18 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return obs, float(reward), bool(terminated), False, info
 
     def render(self) -> NDArray[np.uint8] | None:
-        """An RGB frame (``rgb_array``) or a window (``human``, needs pygame-ce)."""
+        """An RGB frame (``rgb_array``) or a window (``human``, needs pygame-ce).
+
+        The frame is ``(render_height, render_width, 3)`` uint8 of ``render_view``: by
+        default the top view (the terrain coloured by cut and fill against the target, the
+        machine, the blade) over the side profile along the blade's path (the ground, the
+        dashed target grade, the blade and its pile; heights exaggerated), half the height
+        each; ``"top"`` or ``"side"`` alone fill the frame.
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to gym.make")
             return None
-        frame = self._sim.render(*self._render_size)
+        frame = self._sim.render(*self._render_size, self._render_view)
         if self.render_mode == "rgb_array":
             return frame
         pygame = _import_pygame()

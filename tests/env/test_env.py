@@ -97,7 +97,7 @@ def test_a_missing_pygame_names_the_extra_that_installs_it(monkeypatch: pytest.M
     # rgb_array needs no pygame.
     env = gym.make("SoilDoze-v0", render_mode="rgb_array")
     env.reset(seed=0)
-    assert env.render().shape == (128, 640, 3)
+    assert env.render().shape == (256, 640, 3)
 
 
 def test_a_soil_that_is_no_preset_nor_file_names_both_forms(tmp_path: Path) -> None:
@@ -158,8 +158,47 @@ def test_rgb_frame_is_not_blank() -> None:
     for _ in range(30):
         env.step(np.asarray([-1.0, 0.0], dtype=np.float32))
     frame = env.render()
-    assert frame.shape == (128, 640, 3) and frame.dtype == np.uint8
+    assert frame.shape == (256, 640, 3) and frame.dtype == np.uint8
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100
+    # The default frame is the top view over the side profile, half the height each.
+    sim = env.unwrapped.sim
+    np.testing.assert_array_equal(frame[:128], sim.render(640, 128, "top"))
+    np.testing.assert_array_equal(frame[128:], sim.render(640, 128, "side"))
+    with pytest.raises(ValueError, match="render_view"):
+        gym.make("SoilDoze-v0", render_view="front")
+    with pytest.raises(soildoze.InvalidArgument, match="view"):
+        sim.render(64, 64, "front")
+
+
+def test_the_side_profile_shows_the_ground_and_the_blade_where_they_are() -> None:
+    width, height = 460, 200
+    env = gym.make(
+        "SoilDoze-v0",
+        render_mode="rgb_array",
+        render_view="side",
+        render_width=width,
+        render_height=height,
+    )
+    obs, _ = env.reset(seed=0)
+    for _ in range(100):
+        obs, _, _, _, info = env.step(soildoze.grade_controller(obs))
+    frame = env.render().astype(int)
+    assert frame.shape == (height, width, 3)
+    # Columns span the grid along x, as the top view's do (origin -3 m, 23 m long).
+    s0, s1 = -3.0, 20.0
+    column = lambda x: int((x - s0) / (s1 - s0) * width)  # noqa: E731
+    blade = np.all(frame == [25, 25, 25], axis=2)
+    cols = np.flatnonzero(blade.any(axis=0))
+    assert len(cols) and abs(np.median(cols) - column(info["edge_m"][0])) <= 4
+    # The ground line rises and falls with the ground along the path (y = 0): the soil
+    # (not sky) reaches higher in the frame over the highest ground than over the lowest.
+    sky = np.array([40, 44, 52])
+    ground = env.unwrapped.sim.heights[19:21, 10:220].mean(axis=0)  # away from the ends
+    top_soil = lambda c: int(np.argmax(np.any(frame[:, c] != sky, axis=1)))  # noqa: E731
+    hi = column(-3.0 + 0.1 * (10 + np.argmax(ground) + 0.5))
+    lo = column(-3.0 + 0.1 * (10 + np.argmin(ground) + 0.5))
+    assert ground.max() - ground.min() > 0.1
+    assert top_soil(hi) < top_soil(lo) - 5
 
 
 @pytest.mark.parametrize("scene", [s for s in soildoze.scenes()])

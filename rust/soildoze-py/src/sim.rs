@@ -14,7 +14,9 @@ use soildoze_core::env::GradingTask;
 use soildoze_core::info::{Info, InfoValue};
 use soildoze_core::vehicle::Part;
 use soildoze_core::SimError;
-use soildoze_render::{render_top_down, Overlay, Polygon, Segment, Style, View};
+use soildoze_render::{
+    render_side_profile, render_top_down, stack, Frame, Overlay, Polygon, Profile, Segment, Style, View,
+};
 
 use crate::errors;
 use crate::rig::{load_scene, overrides_from, scene_dict};
@@ -237,46 +239,33 @@ impl PySim {
         Ok(())
     }
 
-    /// A top-down frame (height, width, 3) uint8: terrain shaded and coloured by cut (red)
-    /// and fill (blue) against the target, the machine (its tracks and body, or the
-    /// point-mass carrier's outline), the blade, particles.
-    #[pyo3(signature = (width = 640, height = 128))]
+    /// A frame (height, width, 3) uint8 of `view`: `"top"`, the terrain from above, shaded
+    /// and coloured by cut (red) and fill (blue) against the target, with the machine (its
+    /// tracks and body, or the point-mass carrier's outline), the blade and particles;
+    /// `"side"`, the profile along the blade's path (ground, target grade, blade, pile,
+    /// particles near the path); `"top+side"`, the top view over the side view, half the
+    /// height each.
+    #[pyo3(signature = (width = 640, height = 256, view = "top+side"))]
     fn render<'py>(
         &self,
         py: Python<'py>,
         width: usize,
         height: usize,
+        view: &str,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         let task = &self.task;
-        let frame = guarded(py, "render", || {
-            let g = &task.world.grid;
-            let target = vec![task.config.target_height_m; g.nx() * g.ny()];
-            let e = task.edge();
-            let half = 0.5 * task.world.blade.width;
-            let (parts, yaw) = task.carrier().outlines();
-            let polygons: Vec<Polygon> = parts
-                .into_iter()
-                .map(|(part, p)| Polygon {
-                    points: p.to_vec(),
-                    color: match part {
-                        Part::Body => [240, 180, 20],
-                        Part::Track => [60, 60, 60],
-                    },
-                })
-                .collect();
-            let (s, c) = yaw.sin_cos();
-            let blade = Segment {
-                a: [e[0] + s * half, e[1] - c * half],
-                b: [e[0] - s * half, e[1] + c * half],
-                width_m: 0.12,
-                color: [30, 30, 30],
-            };
-            let particles: Vec<[f64; 3]> =
-                task.world.particles.as_ref().map_or_else(Vec::new, |p| p.pos.clone());
-            let segments = [blade];
-            let overlay = Overlay { polygons: &polygons, segments: &segments, particles: &particles };
-            render_top_down(g, Some(&target), &View::of_grid(g), &overlay, width, height, &Style::default())
-        })?
+        let frame = match view {
+            "top" => guarded(py, "render", || render_top(task, width, height))?,
+            "side" => guarded(py, "render", || render_side(task, width, height))?,
+            "top+side" => guarded(py, "render", || {
+                let top = (height / 2).max(1);
+                stack(render_top(task, width, top)?, render_side(task, width, height.saturating_sub(top))?)
+            })?,
+            other => {
+                let expected = "\"top\", \"side\" or \"top+side\"";
+                return Err(errors::to_py(py, SimError::invalid("view", expected, format!("{other:?}"))));
+            }
+        }
         .map_err(|e| errors::to_py(py, e))?;
         let arr = numpy::ndarray::Array3::from_shape_vec((frame.height, frame.width, 3), frame.rgb)
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
@@ -345,6 +334,74 @@ impl PySim {
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
         Ok(numpy::PyArray2::from_owned_array(py, arr))
     }
+}
+
+/// The top view of `task`: the whole grid, the machine's outlines, the blade, particles.
+fn render_top(task: &GradingTask, width: usize, height: usize) -> soildoze_core::SimResult<Frame> {
+    let g = &task.world.grid;
+    let target = vec![task.config.target_height_m; g.nx() * g.ny()];
+    let e = task.edge();
+    let half = 0.5 * task.world.blade.width;
+    let (parts, yaw) = task.carrier().outlines();
+    let polygons: Vec<Polygon> = parts
+        .into_iter()
+        .map(|(part, p)| Polygon {
+            points: p.to_vec(),
+            color: match part {
+                Part::Body => [240, 180, 20],
+                Part::Track => [60, 60, 60],
+            },
+        })
+        .collect();
+    let (s, c) = yaw.sin_cos();
+    let blade = Segment {
+        a: [e[0] + s * half, e[1] - c * half],
+        b: [e[0] - s * half, e[1] + c * half],
+        width_m: 0.12,
+        color: [30, 30, 30],
+    };
+    let particles: Vec<[f64; 3]> = task.world.particles.as_ref().map_or_else(Vec::new, |p| p.pos.clone());
+    let segments = [blade];
+    let overlay = Overlay { polygons: &polygons, segments: &segments, particles: &particles };
+    render_top_down(g, Some(&target), &View::of_grid(g), &overlay, width, height, &Style::default())
+}
+
+/// The side profile of `task` along the blade's path: the grid's length at the edge's y
+/// (x as in the top view),
+/// the blade from its edge to its top, the pile of its middle slice, the particles within
+/// the blade's width of the path.
+fn render_side(task: &GradingTask, width: usize, height: usize) -> soildoze_core::SimResult<Frame> {
+    let g = &task.world.grid;
+    let e = task.edge();
+    let (ox, cell) = (g.origin()[0], g.cell_size());
+    // The cell centres, and the grid's ends, so that columns line up with the top view's.
+    let centres = (0..g.nx()).map(|i| ox + (i as f64 + 0.5) * cell);
+    let s: Vec<f64> =
+        std::iter::once(ox).chain(centres).chain(std::iter::once(ox + g.nx() as f64 * cell)).collect();
+    let ground: Vec<f64> = s.iter().map(|&x| g.sample(x, e[1])).collect();
+    let target = vec![task.config.target_height_m; s.len()];
+    let blade = &task.world.blade;
+    // The face leans back from the edge at `angle` from the horizontal.
+    let angle = task.pose().angle;
+    let top = [e[0] - blade.height * angle.cos(), e[2] + blade.height * angle.sin()];
+    let edge = Segment { a: [e[0], e[2]], b: top, width_m: blade.thickness.max(0.05), color: [0; 3] };
+    let pile: Vec<[f64; 2]> = task.world.pile_section(blade.slices.len() / 2).map_or_else(Vec::new, |p| {
+        let back = p.height * angle.cos() / angle.sin().max(1e-3);
+        vec![[e[0], e[2]], [e[0] - back, e[2] + p.height], [e[0] + p.reach, e[2]]]
+    });
+    let half = 0.5 * blade.width;
+    let particles: Vec<[f64; 2]> = task.world.particles.as_ref().map_or_else(Vec::new, |p| {
+        p.pos.iter().filter(|q| (q[1] - e[1]).abs() <= half).map(|q| [q[0], q[2]]).collect()
+    });
+    let profile = Profile {
+        s: &s,
+        ground: &ground,
+        target: &target,
+        blade: Some(edge),
+        pile: &pile,
+        particles: &particles,
+    };
+    render_side_profile(&profile, width, height, &Style::default())
 }
 
 /// A float of an info (0 when absent: the reward terms are always present).

@@ -1,5 +1,6 @@
 //! A dependency-free software renderer: a top-down RGB frame of the terrain and the machine,
-//! for the env's `render_mode="rgb_array"`.
+//! for the env's `render_mode="rgb_array"`, and a side profile along the blade's path
+//! ([`render_side_profile`], module `profile`).
 //!
 //! What a frame shows, back to front:
 //! 1. the terrain, hillshaded (light from the north-west, i.e. from the image's top left)
@@ -26,8 +27,12 @@
 
 #![warn(missing_docs)]
 
+mod profile;
+
 use soildoze_core::terrain::Grid;
 use soildoze_core::{SimError, SimResult};
+
+pub use profile::{render_side_profile, stack, Profile};
 
 /// Largest frame side, px: far above any video's, low enough that a typo cannot ask for
 /// gigabytes.
