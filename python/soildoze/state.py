@@ -86,7 +86,9 @@ def decode(data: bytes, expected: dict[str, Any]) -> tuple[dict[str, Any], NDArr
     try:
         header = json.loads(data[start : start + size])
     except ValueError as e:
-        raise InvalidArgument(f"state: the header is not valid JSON ({e})") from None
+        raise InvalidArgument(f"state: expected a JSON header, got invalid JSON ({e})") from None
+    if not isinstance(header, dict):
+        raise InvalidArgument(f"state: expected a JSON object header, got {type(header).__name__}")
     for key, what in (
         ("soildoze", "saved by soildoze {want} (a replay needs the same core), got {got}"),
         ("scene", "of scene {want!r} (this env's), got one of {got!r}"),
@@ -103,6 +105,9 @@ def decode(data: bytes, expected: dict[str, Any]) -> tuple[dict[str, Any], NDArr
             raise InvalidArgument(
                 "state: expected a state " + what.format(got=got, want=expected[key])
             )
+    missing = [k for k in ("n_actions", "episode_seed", "rng") if k not in header]
+    if missing:
+        raise InvalidArgument(f"state: expected a header with {', '.join(missing)}, got none")
     n = int(header["n_actions"])
     body = data[start + size :]
     if len(body) != 16 * n:

@@ -109,6 +109,9 @@ def test_a_state_of_another_scene_soil_overrides_or_version_is_refused() -> None
         target.set_state(newer + state[magic + 4 :])
     with pytest.raises(ValueError, match="no SoilDoze state"):
         target.set_state(b"\x80\x04not a state")
+    prefix = soildoze.state.MAGIC + (1).to_bytes(4, "little")
+    with pytest.raises(ValueError, match="expected a JSON object header, got list"):
+        target.set_state(prefix + (2).to_bytes(4, "little") + b"[]")
     with pytest.raises(ValueError, match="bytes of actions"):
         target.set_state(state[:-8])
     with pytest.raises(ValueError, match="expected bytes"):
