@@ -4,9 +4,17 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
-from stable_baselines3.common.vec_env import VecEnv
+
+try:
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as e:
+    raise gym.error.DependencyNotInstalled(
+        "soildoze.sb3 needs stable-baselines3, which is not installed: run "
+        "pip install 'soildoze[train]'"
+    ) from e
 
 from soildoze.vector import SoilDozeVectorEnv
 

@@ -100,6 +100,19 @@ def test_a_missing_pygame_names_the_extra_that_installs_it(monkeypatch: pytest.M
     assert env.render().shape == (256, 640, 3)
 
 
+def test_the_sb3_adapter_without_sb3_names_the_extra_that_installs_it() -> None:
+    code = (
+        "import sys; sys.modules['stable_baselines3'] = None\n"
+        "import gymnasium as gym\n"
+        "try:\n"
+        "    import soildoze.sb3\n"
+        "except gym.error.DependencyNotInstalled as e:\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "pip install 'soildoze[train]'" in out.stdout, out.stderr
+
+
 def test_a_soil_that_is_no_preset_nor_file_names_both_forms(tmp_path: Path) -> None:
     presets = sorted(
         p.split("/")[1][: -len(".toml")] for p in soildoze.asset_paths() if p.startswith("soils/")
