@@ -162,7 +162,17 @@ class Sim:
     def step(
         self, action: Sequence[float] | NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, dict[str, Any]]: ...
-    def render(self, width: int = 640, height: int = 128) -> NDArray[np.uint8]: ...
+    def replay(self, seed: int, actions: NDArray[np.float64]) -> None:
+        """Resets with terrain ``seed`` and steps ``actions`` (n, 2): that state, bit for bit."""
+    def render(
+        self, width: int = 640, height: int = 256, view: str = "top+side"
+    ) -> NDArray[np.uint8]:
+        """A frame (height, width, 3): ``view`` "top", "side" or "top+side" (stacked)."""
+    @property
+    def episode_seed(self) -> int: ...
+    @property
+    def actions(self) -> NDArray[np.float64]:
+        """The actions since the reset, clipped to [-1, 1], (n, 2)."""
     @property
     def observation_len(self) -> int: ...
     @property
@@ -206,6 +216,10 @@ class SimBatch:
     ) -> Self: ...
     def reset(self, seeds: Sequence[int]) -> NDArray[np.float32]: ...
     def reset_one(self, index: int, seed: int) -> None: ...
+    def episode(self, index: int) -> tuple[int, NDArray[np.float64]]:
+        """Sub-env ``index``'s terrain seed and its actions since that reset, (n, 2)."""
+    def replay_one(self, index: int, seed: int, actions: NDArray[np.float64]) -> None:
+        """Puts sub-env ``index`` in the state of a reset with ``seed`` stepped with ``actions``."""
     def reset_some(self, indices: Sequence[int], seeds: Sequence[int]) -> None: ...
     def step(
         self, actions: NDArray[np.float64], resets: Sequence[int | None] | None = None

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -89,6 +90,52 @@ def test_overrides_and_bad_kwargs() -> None:
         gym.make("SoilDoze-v0", render_mode="bogus")
 
 
+def test_a_missing_pygame_names_the_extra_that_installs_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame raises ImportError
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r"pip install 'soildoze\[render\]'"):
+        gym.make("SoilDoze-v0", render_mode="human")
+    # rgb_array needs no pygame.
+    env = gym.make("SoilDoze-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    assert env.render().shape == (256, 640, 3)
+
+
+def test_the_sb3_adapter_without_sb3_names_the_extra_that_installs_it() -> None:
+    code = (
+        "import sys; sys.modules['stable_baselines3'] = None\n"
+        "import gymnasium as gym\n"
+        "try:\n"
+        "    import soildoze.sb3\n"
+        "except gym.error.DependencyNotInstalled as e:\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "pip install 'soildoze[train]'" in out.stdout, out.stderr
+
+
+def test_a_soil_that_is_no_preset_nor_file_names_both_forms(tmp_path: Path) -> None:
+    presets = sorted(
+        p.split("/")[1][: -len(".toml")] for p in soildoze.asset_paths() if p.startswith("soils/")
+    )
+    for make in (
+        lambda soil: gym.make("SoilDoze-v0", soil=soil),
+        lambda soil: gym.make_vec(
+            "SoilDoze-v0", num_envs=2, vectorization_mode="vector_entry_point", soil=soil
+        ),
+    ):
+        with pytest.raises(soildoze.MaterialError) as err:
+            make("mud")
+        message = str(err.value)
+        assert message.startswith("mud: material: expected a soil preset (")
+        assert ", ".join(presets) in message and "path of a material TOML file" in message
+        assert isinstance(err.value, soildoze.SceneError)
+    # Both forms work: a preset by name in any case, a material file by its path.
+    (tmp_path / "mud.toml").write_text(soildoze.asset("soils/loam.toml"))
+    for soil in ("LOAM", str(tmp_path / "mud.toml")):
+        _, info = gym.make("SoilDoze-v0", soil=soil).reset(seed=0)
+        assert info["soil_cohesion_pa"] > 0.0, soil
+
+
 def _rollout(seed: int, env_id: str = "SoilDoze-v0") -> str:
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
@@ -124,8 +171,47 @@ def test_rgb_frame_is_not_blank() -> None:
     for _ in range(30):
         env.step(np.asarray([-1.0, 0.0], dtype=np.float32))
     frame = env.render()
-    assert frame.shape == (128, 640, 3) and frame.dtype == np.uint8
+    assert frame.shape == (256, 640, 3) and frame.dtype == np.uint8
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100
+    # The default frame is the top view over the side profile, half the height each.
+    sim = env.unwrapped.sim
+    np.testing.assert_array_equal(frame[:128], sim.render(640, 128, "top"))
+    np.testing.assert_array_equal(frame[128:], sim.render(640, 128, "side"))
+    with pytest.raises(ValueError, match="render_view"):
+        gym.make("SoilDoze-v0", render_view="front")
+    with pytest.raises(soildoze.InvalidArgument, match="view"):
+        sim.render(64, 64, "front")
+
+
+def test_the_side_profile_shows_the_ground_and_the_blade_where_they_are() -> None:
+    width, height = 460, 200
+    env = gym.make(
+        "SoilDoze-v0",
+        render_mode="rgb_array",
+        render_view="side",
+        render_width=width,
+        render_height=height,
+    )
+    obs, _ = env.reset(seed=0)
+    for _ in range(100):
+        obs, _, _, _, info = env.step(soildoze.grade_controller(obs))
+    frame = env.render().astype(int)
+    assert frame.shape == (height, width, 3)
+    # Columns span the grid along x, as the top view's do (origin -3 m, 23 m long).
+    s0, s1 = -3.0, 20.0
+    column = lambda x: int((x - s0) / (s1 - s0) * width)  # noqa: E731
+    blade = np.all(frame == [25, 25, 25], axis=2)
+    cols = np.flatnonzero(blade.any(axis=0))
+    assert len(cols) and abs(np.median(cols) - column(info["edge_m"][0])) <= 4
+    # The ground line rises and falls with the ground along the path (y = 0): the soil
+    # (not sky) reaches higher in the frame over the highest ground than over the lowest.
+    sky = np.array([40, 44, 52])
+    ground = env.unwrapped.sim.heights[19:21, 10:220].mean(axis=0)  # away from the ends
+    top_soil = lambda c: int(np.argmax(np.any(frame[:, c] != sky, axis=1)))  # noqa: E731
+    hi = column(-3.0 + 0.1 * (10 + np.argmax(ground) + 0.5))
+    lo = column(-3.0 + 0.1 * (10 + np.argmin(ground) + 0.5))
+    assert ground.max() - ground.min() > 0.1
+    assert top_soil(hi) < top_soil(lo) - 5
 
 
 @pytest.mark.parametrize("scene", [s for s in soildoze.scenes()])
