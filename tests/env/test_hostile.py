@@ -162,3 +162,22 @@ def test_actions_that_are_not_real_numbers_are_refused(action: np.ndarray) -> No
     obs_f64, *_ = env.step(np.array([0.0, 1.0]))
     np.testing.assert_array_equal(obs_int, obs_f64)
     assert env.observation_space.contains(obs0)
+
+
+def test_native_calls_take_any_real_dtype_and_refuse_the_rest() -> None:
+    rig = soildoze.BladeRig("blade_fee")
+    n = 30
+    profile = {"depth": np.full(n, 0.1), "speed": np.full(n, 0.5), "blade_angle": np.full(n, 1.4)}
+    as64 = rig.run_profile(**profile)
+    as32 = rig.run_profile(**{k: v.astype(np.float32) for k, v in profile.items()})
+    # float32 rounds the commands; the runs agree to that rounding, not to the bit.
+    np.testing.assert_allclose(as32["fx"], as64["fx"], rtol=1e-4)
+    with pytest.raises(soildoze.InvalidArgument, match="depth"):
+        rig.run_profile(**{**profile, "depth": np.array(["0.1"] * n)})
+    batch = soildoze.SimBatch("soildoze_blade_v0", 2, 1, None, 0)
+    obs32, *_ = batch.step(np.zeros((2, 2), np.float32))
+    batch = soildoze.SimBatch("soildoze_blade_v0", 2, 1, None, 0)
+    obs64, *_ = batch.step(np.zeros((2, 2)))
+    np.testing.assert_array_equal(obs32, obs64)
+    with pytest.raises(ValueError, match="actions"):
+        batch.step(np.zeros((2, 2), complex))

@@ -110,3 +110,19 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     }
     Ok(())
 }
+
+/// `obj` (any array-like of real numbers: bool, integer or float of any width) as a
+/// contiguous float64 numpy array; anything else is refused naming `name`.
+pub fn real_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+    let np = py.import("numpy")?;
+    let raw = np.call_method1("asarray", (obj,))?;
+    let kind: String = raw.getattr("dtype")?.getattr("kind")?.extract()?;
+    if !"biuf".contains(kind.as_str()) || kind.is_empty() {
+        let dtype = raw.getattr("dtype")?.str()?.to_string();
+        return Err(to_py(
+            py,
+            SimError::invalid(name, "an array of real numbers", format!("an array of {dtype}")),
+        ));
+    }
+    np.call_method1("ascontiguousarray", (raw, "float64"))
+}

@@ -225,15 +225,22 @@ impl PyBladeRig {
     fn run_profile<'py>(
         &mut self,
         py: Python<'py>,
-        depth: PyReadonlyArray1<'py, f64>,
-        speed: PyReadonlyArray1<'py, f64>,
-        blade_angle: PyReadonlyArray1<'py, f64>,
+        depth: &Bound<'py, PyAny>,
+        speed: &Bound<'py, PyAny>,
+        blade_angle: &Bound<'py, PyAny>,
         reset: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
+        // Any real dtype is taken (float32 profiles, integer depths), converted once.
+        let column = |obj: &Bound<'py, PyAny>, name: &str| -> PyResult<Vec<f64>> {
+            let a: PyReadonlyArray1<'py, f64> = errors::real_array(py, obj, name)?
+                .extract()
+                .map_err(|_| errors::to_py(py, SimError::invalid(name, "a 1-D array", "another shape")))?;
+            Ok(a.as_array().to_vec())
+        };
         let profile = RigProfile {
-            depth: depth.as_array().to_vec(),
-            speed: speed.as_array().to_vec(),
-            blade_angle: blade_angle.as_array().to_vec(),
+            depth: column(depth, "depth")?,
+            speed: column(speed, "speed")?,
+            blade_angle: column(blade_angle, "blade_angle")?,
         };
         let rig = &mut self.rig;
         let (s, before, after) = interruptible(py, |stop| rig.run_profile_with(&profile, reset, stop))?;

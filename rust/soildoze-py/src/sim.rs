@@ -507,7 +507,7 @@ impl PySimBatch {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: PyReadonlyArray2<'py, f64>,
+        actions: &Bound<'py, PyAny>,
         resets: Option<Vec<Option<u64>>>,
     ) -> PyResult<(
         Bound<'py, PyArray2<f32>>,
@@ -517,6 +517,10 @@ impl PySimBatch {
     )> {
         let t = errors::types(py)?;
         let n = self.batch.tasks.len();
+        let actions: PyReadonlyArray2<'py, f64> =
+            errors::real_array(py, actions, "actions")?.extract().map_err(|_| {
+                errors::raise(py, &t.invalid_action, format!("actions: expected shape ({n}, 2), got another"))
+            })?;
         let a = actions.as_array();
         if a.shape() != [n, 2] {
             return Err(errors::raise(
