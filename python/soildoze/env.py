@@ -10,7 +10,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from soildoze import state as _state
-from soildoze._actions import real_actions
+from soildoze._actions import one_thread, real_actions
 from soildoze._core import Sim
 
 #: Keyword arguments of ``gym.make`` that are not scene overrides.
@@ -195,7 +195,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Starts an episode; its terrain comes from ``seed`` (or the env's RNG)."""
         super().reset(seed=seed, options=options)
         episode_seed = int(self.np_random.integers(0, 2**63 - 1))
-        obs, info = self._sim.reset(episode_seed)
+        with one_thread("reset"):
+            obs, info = self._sim.reset(episode_seed)
         return obs, info
 
     def step(
@@ -203,7 +204,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Advances one control step (``frame_skip`` physics steps)."""
         a = real_actions(action, (2,))
-        obs, reward, terminated, info = self._sim.step(a.tolist())
+        with one_thread("step"):
+            obs, reward, terminated, info = self._sim.step(a.tolist())
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), False, info

@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
 from soildoze import state as _state
-from soildoze._actions import real_actions
+from soildoze._actions import one_thread, real_actions
 from soildoze._core import InvalidArgument, SimBatch
 
 _VectorStep = tuple[
@@ -117,7 +117,9 @@ class SoilDozeVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        obs = self._batch.reset([self.episode_seed(i) for i in range(self.num_envs)])
+        seeds = [self.episode_seed(i) for i in range(self.num_envs)]
+        with one_thread("reset"):
+            obs = self._batch.reset(seeds)
         self._elapsed[:] = 0
         self._needs_reset[:] = False
         return obs, self._batch.infos()
@@ -131,7 +133,8 @@ class SoilDozeVectorEnv(VectorEnv):
         resets: list[int | None] = [
             self.episode_seed(i) if self._needs_reset[i] else None for i in range(self.num_envs)
         ]
-        obs, rewards, terminated, info = self._batch.step(a, resets)
+        with one_thread("step"):
+            obs, rewards, terminated, info = self._batch.step(a, resets)
         self._elapsed += 1
         self._elapsed[self._needs_reset] = 0
         truncated = self._elapsed >= self._max_steps

@@ -181,3 +181,27 @@ def test_native_calls_take_any_real_dtype_and_refuse_the_rest() -> None:
     np.testing.assert_array_equal(obs32, obs64)
     with pytest.raises(ValueError, match="actions"):
         batch.step(np.zeros((2, 2), complex))
+
+
+def test_one_env_stepped_from_two_threads_says_so() -> None:
+    import threading
+
+    # A long step (1,000 physics steps with particles, about 0.1 s) holds the native
+    # episode while another thread calls.
+    env = gym.make("SoilDozeParticles-v0", **{"task.frame_skip": 1000}).unwrapped
+    env.reset(seed=0)
+    started = threading.Event()
+
+    def long_step() -> None:
+        started.set()
+        env.step(np.array([-1.0, 0.0], np.float32))
+
+    t = threading.Thread(target=long_step)
+    t.start()
+    started.wait()
+    time.sleep(0.02)
+    try:
+        with pytest.raises(soildoze.SoilDozeError, match="another thread"):
+            env.step(np.zeros(2, np.float32))
+    finally:
+        t.join()
