@@ -9,6 +9,7 @@ negative.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,10 @@ from numpy.typing import ArrayLike, NDArray
 from soildoze import _core
 
 #: Keys of the dict :func:`fee` returns.
+#: Most evaluations one call broadcasts to: the nine inputs and nine outputs take about
+#: 1.4 GB at this size, so a mistaken outer product is refused before it is copied.
+MAX_EVALUATIONS = 10_000_000
+
 FEE_OUTPUT_KEYS = ("force", "fx", "fz", "beta", "n_gamma", "n_c", "n_q", "n_ca", "singular")
 
 _ARGUMENTS = (
@@ -107,6 +112,13 @@ def fee(
         raise _core.InvalidArgument(
             f"arguments: expected shapes that broadcast together, got {shapes}"
         ) from exc
+    size = math.prod(shape)
+    if size > MAX_EVALUATIONS:
+        shapes = ", ".join(f"{k}{a.shape}" for k, a in arrays.items() if a.ndim)
+        raise _core.InvalidArgument(
+            f"arguments: expected at most {MAX_EVALUATIONS:,} evaluations in one call, got "
+            f"{size:,} from the broadcast of {shapes}"
+        )
     for name, v in (("singular_force_per_depth", singular_force_per_depth),
                     ("singular_depth_offset", singular_depth_offset)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):

@@ -205,3 +205,12 @@ def test_one_env_stepped_from_two_threads_says_so() -> None:
             env.step(np.zeros(2, np.float32))
     finally:
         t.join()
+
+
+def test_an_fee_outer_product_too_large_is_refused_before_it_is_copied() -> None:
+    t0 = time.monotonic()
+    with pytest.raises(soildoze.InvalidArgument, match="evaluations"):
+        soildoze.fee(depth=np.full((20_000, 1), 0.1), blade_angle=1.4, surface_angle=0.0,
+                     friction_angle=np.full((1, 20_000), 0.6), cohesion=0.0, unit_weight=17e3,
+                     tool_friction_angle=0.2, adhesion=0.0, surcharge=0.0)
+    assert time.monotonic() - t0 < 2.0

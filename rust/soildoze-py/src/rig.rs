@@ -193,7 +193,8 @@ impl PyBladeRig {
         let ov = overrides_from(py, overrides)?;
         let scene = scene.map_or_else(|| "blade_fee".to_owned(), |p| p.to_string_lossy().into_owned());
         let (s, base) = load_scene(py, &scene, soil, &ov)?;
-        let rig = BladeRig::new(&s, seed, base).map_err(|e| errors::to_py(py, e))?;
+        let rig = crate::sim::guarded(py, "BladeRig", || BladeRig::new(&s, seed, base))?
+            .map_err(|e| errors::to_py(py, e))?;
         Ok(Self { rig })
     }
 

@@ -32,7 +32,7 @@ pub struct PySim {
 
 /// Runs `f`, turning a Rust panic into a `SoilDozeError` (never a crash or a
 /// `PanicException` the env's callers would not expect).
-fn guarded<T>(py: Python<'_>, what: &str, f: impl FnOnce() -> T + Send) -> PyResult<T>
+pub(crate) fn guarded<T>(py: Python<'_>, what: &str, f: impl FnOnce() -> T + Send) -> PyResult<T>
 where
     T: Send,
 {
@@ -156,7 +156,9 @@ impl PySim {
     ) -> PyResult<Self> {
         let ov = overrides_from(py, overrides)?;
         let (scene, base_dir) = load_scene(py, scene, soil, &ov)?;
-        let task = GradingTask::new(&scene, seed, base_dir.as_deref()).map_err(|e| errors::to_py(py, e))?;
+        let base = base_dir.as_deref();
+        let task =
+            guarded(py, "Sim", || GradingTask::new(&scene, seed, base))?.map_err(|e| errors::to_py(py, e))?;
         Ok(Self { scene, base_dir, task })
     }
 

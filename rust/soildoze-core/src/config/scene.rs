@@ -380,8 +380,12 @@ impl Scene {
         positive("grid.length_m", g.length_m)?;
         positive("grid.width_m", g.width_m)?;
         positive("grid.bedrock_depth_m", g.bedrock_depth_m)?;
-        if !(g.origin_m[0].is_finite() && g.origin_m[1].is_finite()) {
-            return Err(err("grid.origin_m", format!("expected finite coordinates, got {:?}", g.origin_m)));
+        // Within 1,000 km of the world's origin: f64 cell centres stay exact to a micrometre.
+        if !(g.origin_m[0].abs() <= 1e6 && g.origin_m[1].abs() <= 1e6) {
+            return Err(err(
+                "grid.origin_m",
+                format!("expected coordinates within 1e6 m, got {:?}", g.origin_m),
+            ));
         }
         let cells = (g.length_m / g.cell_size_m).round() * (g.width_m / g.cell_size_m).round();
         if !(4.0..=4.0e7).contains(&cells) {
@@ -523,6 +527,10 @@ impl Scene {
         }
         if let Some(t) = &self.task {
             t.validate().map_err(|e| err(&e.field, e.message))?;
+            // The lane lies on the grid: its reward and observation are of the grid's soil.
+            let (x0, x1) = (g.origin_m[0], g.origin_m[0] + g.length_m);
+            bound(ensure("task.lane_start_x_m", t.lane_start_x_m, x0..=x1))?;
+            bound(ensure("task.lane_end_x_m", t.lane_end_x_m, x0..=x1))?;
         }
         Ok(())
     }

@@ -68,7 +68,8 @@ pub struct TaskConfig {
 impl Validate for TaskConfig {
     fn validate(&self) -> Result<(), FieldError> {
         let positive = (Bound::Excluded(0.0), Bound::Unbounded);
-        ensure("task.target_height_m", self.target_height_m, ..)?;
+        // Within a kilometre of the datum: beyond it the grade errors overflow their squares.
+        ensure("task.target_height_m", self.target_height_m, -1e3..=1e3)?;
         ensure("task.lane_start_x_m", self.lane_start_x_m, ..)?;
         ensure(
             "task.lane_end_x_m",

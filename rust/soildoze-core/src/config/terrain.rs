@@ -113,6 +113,9 @@ impl RampSpec {
     }
 }
 
+/// Largest height of any terrain feature, m.
+const H_M: f64 = 1e3;
+
 fn check(field: &str, value: f64, ok: bool, expected: &str) -> Result<(), String> {
     if value.is_finite() && ok {
         Ok(())
@@ -142,13 +145,30 @@ impl TerrainSpec {
     /// Checks every field; the message names the field (`terrain.mounds.radius_m`), what
     /// was expected and what arrived.
     pub fn validate(&self) -> Result<(), String> {
-        check("terrain.base_height_m", self.base_height_m, true, "a finite height")?;
+        // Heights within a kilometre (H_M): beyond it grade errors overflow their squares.
+        let h = |v: f64| v.abs() <= H_M;
+        check(
+            "terrain.base_height_m",
+            self.base_height_m,
+            h(self.base_height_m),
+            "a height in [-1e3, 1e3] m",
+        )?;
         // Steeper than 10 m/m is a cliff, not ground a machine drives on.
         check("terrain.slope_x", self.slope_x, self.slope_x.abs() <= 10.0, "a slope in [-10, 10]")?;
         check("terrain.slope_y", self.slope_y, self.slope_y.abs() <= 10.0, "a slope in [-10, 10]")?;
         if let Some(n) = &self.noise {
-            check("terrain.noise.amplitude_m", n.amplitude_m, n.amplitude_m >= 0.0, "an amplitude >= 0 m")?;
-            check("terrain.noise.wavelength_m", n.wavelength_m, n.wavelength_m > 0.0, "a wavelength > 0 m")?;
+            check(
+                "terrain.noise.amplitude_m",
+                n.amplitude_m,
+                n.amplitude_m >= 0.0 && h(n.amplitude_m),
+                "an amplitude in [0, 1e3] m",
+            )?;
+            check(
+                "terrain.noise.wavelength_m",
+                n.wavelength_m,
+                n.wavelength_m > 0.0 && n.wavelength_m <= 1e6,
+                "a wavelength in (0, 1e6] m",
+            )?;
             if !(1..=MAX_OCTAVES).contains(&n.octaves) {
                 return Err(format!(
                     "terrain.noise.octaves: expected an octave count in [1, {MAX_OCTAVES}], got {}",
@@ -164,16 +184,36 @@ impl TerrainSpec {
         }
         if let Some(m) = &self.mounds {
             check_count("terrain.mounds.count", m.count)?;
-            check_range("terrain.mounds.radius_m", m.radius_m, |lo| lo > 0.0, "0 < lo <= hi (m)")?;
-            check_range("terrain.mounds.height_m", m.height_m, |_| true, "lo <= hi (m)")?;
+            check_range(
+                "terrain.mounds.radius_m",
+                m.radius_m,
+                |lo| lo > 0.0 && m.radius_m[1] <= 1e6,
+                "0 < lo <= hi <= 1e6 (m)",
+            )?;
+            check_range(
+                "terrain.mounds.height_m",
+                m.height_m,
+                |lo| h(lo) && h(m.height_m[1]),
+                "-1e3 <= lo <= hi <= 1e3 (m)",
+            )?;
             if let Some(xr) = m.x_range_m {
                 check_range("terrain.mounds.x_range_m", xr, |_| true, "lo <= hi (world x, m)")?;
             }
         }
         if let Some(r) = &self.ruts {
             check_count("terrain.ruts.count", r.count)?;
-            check("terrain.ruts.width_m", r.width_m, r.width_m > 0.0, "a width > 0 m")?;
-            check_range("terrain.ruts.depth_m", r.depth_m, |lo| lo >= 0.0, "0 <= lo <= hi (m)")?;
+            check(
+                "terrain.ruts.width_m",
+                r.width_m,
+                r.width_m > 0.0 && r.width_m <= 1e6,
+                "a width in (0, 1e6] m",
+            )?;
+            check_range(
+                "terrain.ruts.depth_m",
+                r.depth_m,
+                |lo| lo >= 0.0 && h(r.depth_m[1]),
+                "0 <= lo <= hi <= 1e3 (m)",
+            )?;
         }
         if self.ramps.len() > MAX_FEATURE_COUNT {
             return Err(format!(
@@ -189,7 +229,12 @@ impl TerrainSpec {
                 r.to_x_m > r.from_x_m,
                 &format!("a finite x > from_x_m = {} (m)", r.from_x_m),
             )?;
-            check(&format!("terrain.ramps[{i}].height_m"), r.height_m, true, "a finite height (m)")?;
+            check(
+                &format!("terrain.ramps[{i}].height_m"),
+                r.height_m,
+                h(r.height_m),
+                "a height in [-1e3, 1e3] m",
+            )?;
         }
         Ok(())
     }

@@ -727,7 +727,7 @@ mod tests {
         .unwrap_err();
         assert_eq!(
             msg,
-            "terrain.mounds.radius_m: expected a range [lo, hi] with 0 < lo <= hi (m), got [2, 1]"
+            "terrain.mounds.radius_m: expected a range [lo, hi] with 0 < lo <= hi <= 1e6 (m), got [2, 1]"
         );
     }
 
