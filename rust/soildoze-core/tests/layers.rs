@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 /// Bottom first; modules in one layer may not name each other unless listed as below.
 const LAYERS: &[&[&str]] = &[
-    &["error", "rng", "assets", "info"],
+    // The errors first: reading an asset file can fail (`assets::read_file`).
+    &["error"],
+    &["rng", "assets", "info"],
     &["config"],
     &["soil"],
     &["terrain"],

@@ -12,7 +12,7 @@ pub mod vehicle;
 pub use particles::{Cull, ParticlesConfig};
 pub use scene::{
     BladeConfig, CompactionConfig, ErosionConfig, FeeConfig, GridConfig, LayerConfig, OverrideValue,
-    PileConfig, Scene, SoilConfig, VehicleSceneConfig,
+    PileConfig, Scene, SoilConfig, VehicleDynamics, VehicleSceneConfig,
 };
 pub use task::TaskConfig;
 pub use terrain::{MoundSpec, NoiseSpec, RampSpec, RutSpec, TerrainSpec};

@@ -186,6 +186,41 @@ pub struct VehicleSceneConfig {
     /// Start: heading, degrees from +x.
     #[serde(default)]
     pub yaw_deg: f64,
+    /// The machine's dynamics (`dynamics = "quasi_static"`, the default, or `"rigid"`).
+    #[serde(default, skip_serializing_if = "VehicleDynamics::is_quasi_static")]
+    pub dynamics: VehicleDynamics,
+}
+
+/// How the compact track loader moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", try_from = "String")]
+pub enum VehicleDynamics {
+    /// Heave, pitch and roll posed on the ground under the tracks; travel and turning
+    /// solved implicitly (`vehicle::Ctl`). Cannot tip over.
+    #[default]
+    QuasiStatic,
+    /// A rapier3d rigid body with all six degrees of freedom
+    /// (`vehicle::RigidCtl`): it side-slips and tips over.
+    Rigid,
+}
+
+impl TryFrom<String> for VehicleDynamics {
+    type Error = String;
+
+    fn try_from(v: String) -> Result<Self, String> {
+        match v.as_str() {
+            "quasi_static" => Ok(Self::QuasiStatic),
+            "rigid" => Ok(Self::Rigid),
+            _ => Err(format!("vehicle.dynamics: expected \"quasi_static\" or \"rigid\", got {v:?}")),
+        }
+    }
+}
+
+impl VehicleDynamics {
+    /// The default (kept out of a serialised scene, so existing scenes' bytes stay).
+    pub fn is_quasi_static(&self) -> bool {
+        *self == VehicleDynamics::QuasiStatic
+    }
 }
 
 /// Compaction under the blade's vertical load.

@@ -4,7 +4,9 @@
 //!
 //! The carrier is the scene's machine: with a `[vehicle]` table, the compact track loader
 //! of [`crate::vehicle::ctl`] (tracks, slip, sinkage, arms and blade on their cylinders,
-//! the blade's height following the chassis over the ground); without one, a point-mass
+//! the blade's height following the chassis over the ground), or with `dynamics =
+//! "rigid"` the rapier3d rigid body of [`crate::vehicle::rigid`], which can tip over and
+//! then ends the episode; without one, a point-mass
 //! machine behind the blade, which drives at the lane speed while its drawbar pull exceeds
 //! the soil's resistance, is slowed and stalled by a cut it cannot push, and whose lift
 //! and pitch cylinders follow rate commands within their travel and force limits. Both
@@ -13,12 +15,12 @@
 
 use std::ops::Range;
 
-use crate::config::Scene;
 use crate::config::{CtlConfig, TaskConfig, Validate};
+use crate::config::{Scene, VehicleDynamics};
 use crate::error::{SimError, SimResult};
 use crate::terrain::grid::sum_map;
 use crate::tool::blade::BladePose;
-use crate::vehicle::{Carrier, Loader, PointMass};
+use crate::vehicle::{Carrier, Ctl, Loader, PointMass, RigidCtl};
 use crate::world::{Ledger, SoilWorld};
 
 /// Length of the proprioception vector (see [`GradingTask::observe`]).
@@ -66,7 +68,8 @@ impl Reward {
 pub struct StepInfo {
     /// The reward by term.
     pub reward: Reward,
-    /// The episode ended at the lane's end or after a stall that lasted.
+    /// The episode ended at the lane's end, after a stall that lasted, or with the machine
+    /// tipped over.
     pub terminated: bool,
     /// Stalled this step.
     pub stalled: bool,
@@ -148,7 +151,17 @@ impl GradingTask {
         }
         let x0 = config.lane_start_x_m;
         let carrier: Box<dyn Carrier> = match &scene.vehicle {
-            Some(v) => Box::new(Loader::new(CtlConfig::load(&v.model)?, &config, &world, x0, scene.dt_s)),
+            Some(v) => {
+                let cfg = CtlConfig::load(&v.model)?;
+                match v.dynamics {
+                    VehicleDynamics::QuasiStatic => {
+                        Box::new(Loader::<Ctl>::new(cfg, &config, &world, x0, scene.dt_s))
+                    }
+                    VehicleDynamics::Rigid => {
+                        Box::new(Loader::<RigidCtl>::new(cfg, &config, &world, x0, scene.dt_s))
+                    }
+                }
+            }
             None => {
                 let z0 = world.grid.sample(x0, 0.0) + config.start_edge_height_m;
                 Box::new(PointMass::new(scene, &config, [x0, 0.0, z0]))
@@ -229,7 +242,10 @@ impl GradingTask {
             effort: -c.effort_penalty * (a[0] * a[0] + a[1] * a[1]),
         };
         self.error = error;
-        let terminated = self.carrier.edge()[0] >= c.lane_end_x_m || self.stall_run >= c.stall_steps;
+        // A machine that rolled or pitched over ends the episode (only the rigid one can).
+        let terminated = self.carrier.edge()[0] >= c.lane_end_x_m
+            || self.stall_run >= c.stall_steps
+            || self.carrier.tipped();
         self.last = StepInfo {
             reward,
             terminated,

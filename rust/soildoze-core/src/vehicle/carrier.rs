@@ -2,7 +2,8 @@
 //! The task gives a carrier the agent's lift and pitch commands each physics step; the
 //! carrier moves the blade through the soil world and says where the blade is, how fast
 //! it goes and what it feels. Implementations: [`super::PointMass`] (no tracks: speed)
-//! and [`super::Loader`] (the compact track loader with grade hold).
+//! and [`super::Loader`] (the compact track loader with grade hold, quasi-static or a
+//! rapier3d rigid body).
 
 use crate::info::Info;
 use crate::tool::blade::BladePose;
@@ -50,6 +51,12 @@ pub trait Carrier: std::fmt::Debug + Send + Sync {
 
     /// Top-down outlines, world (x, y), m, back to front, and the heading, rad.
     fn outlines(&self) -> (Vec<(Part, Outline)>, f64);
+
+    /// Whether the carrier has rolled or pitched over (past 90 degrees): the task ends
+    /// the episode. Only a rigid machine can.
+    fn tipped(&self) -> bool {
+        false
+    }
 
     /// A boxed copy (the task is `Clone`).
     fn clone_box(&self) -> Box<dyn Carrier>;
