@@ -1,6 +1,7 @@
 //! The rigid compact track loader (rapier3d) on its static limits and against energy
 //! gain: released controls, parked on cross slopes, a slowly raised tilt, the
-//! Janosi-Hanamoto slip on a grade, a slammed blade, and determinism; and chosen by a scene.
+//! Janosi-Hanamoto slip on a grade, a slammed blade, the blade's vertical reaction, a stall
+//! and its release, skid steering, and determinism; and chosen by a scene.
 
 use soildoze_core::config::{CtlConfig, OverrideValue, Scene};
 use soildoze_core::env::task::GradingTask;
@@ -327,4 +328,73 @@ fn an_unknown_dynamics_is_refused_naming_the_key() {
     let err = Scene::load("soildoze_v0", &o).unwrap_err().to_string();
     assert!(err.contains("vehicle.dynamics") || err.contains("dynamics"), "{err}");
     assert!(err.contains("quasi_static") && err.contains("rigid"), "{err}");
+}
+
+#[test]
+fn a_cut_it_cannot_push_stalls_it_and_the_soil_does_not_pull_it_back() {
+    for rate in [60.0, 240.0] {
+        let dt = 1.0 / rate;
+        let s = level_scene("clay", dt).unwrap();
+        let mut w = SoilWorld::new(&s, 0, None).unwrap();
+        let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 4.0, 0.0, 0.0, dt);
+        // The arms at their lowest: a cut of about 0.28 m in stiff clay.
+        m.set_arms(&w, m.config.arm.limits_rad[0], 0.0);
+        let full = CtlCommand { tracks: [1.0; 2], lift: 0.0, pitch: 0.0 };
+        let steps = (4.0 / dt) as usize;
+        let (mut held, mut limit) = (0.0, 0.0);
+        for i in 0..steps {
+            m.step(&mut w, &full);
+            finite(&m);
+            if i >= steps - (1.0 / dt) as usize {
+                held += m.state.blade_force[0] * dt;
+                limit += m.state.traction_limit * dt;
+            }
+        }
+        // Stalled, the soil holds it with what the tracks push (their strength), no more.
+        assert!(held <= 1.05 * limit, "blade {held} N over the tracks' strength {limit} N at {rate} Hz");
+        // The blade, not something else, stalls it. (At 240 Hz the stalled cut chatters with
+        // a period of three steps between about 10 and 19 kN: the mean is lower there.)
+        assert!(held > 0.5 * limit, "the stall is not the blade's: {held} N against {limit} N");
+        let s = m.state;
+        println!(
+            "{rate} Hz stalled: speed {:.4} m/s, slip {:?}, blade {held:.0} N, tracks' strength {limit:.0} N (last second)",
+            s.speed, s.slip
+        );
+        assert!(s.speed.abs() < 0.05, "not stalled: {} m/s at {rate} Hz", s.speed);
+        assert!(s.slip.iter().all(|&x| x > 0.9), "tracks not slipping: {:?}", s.slip);
+        // Reversing: the soil lets it go at once.
+        let back = CtlCommand { tracks: [-0.3; 2], lift: 0.0, pitch: 0.0 };
+        let target = -0.3 * m.config.tracks.max_speed_m_s;
+        for _ in 0..(1.0 / dt) as usize {
+            m.step(&mut w, &back);
+            let heading = [s.yaw.cos(), s.yaw.sin()];
+            let pull = -(m.state.blade_force[0] * heading[0] + m.state.blade_force[1] * heading[1]);
+            assert!(pull <= 1.0, "the soil pulls the reversing machine forward with {pull} N");
+        }
+        assert!(m.state.speed < 0.9 * target, "reversing at only {} m/s at {rate} Hz", m.state.speed);
+    }
+}
+
+#[test]
+fn opposite_belts_turn_it_on_the_spot_slower_than_the_belts_alone_would() {
+    let dt = 1.0 / 60.0;
+    let (mut w, mut m) = on_sand(dt, 0.0, 0.0);
+    let v = 0.3 * m.config.tracks.max_speed_m_s;
+    let start = m.state.position;
+    let mut rate = 0.0;
+    for i in 0..(4.0 / dt) as usize {
+        m.step(&mut w, &CtlCommand { tracks: [0.3, -0.3], lift: 0.0, pitch: 0.0 });
+        finite(&m);
+        if i as f64 * dt >= 3.0 {
+            rate += m.state.yaw_rate * dt;
+        }
+    }
+    // Left forward, right back: clockwise. Without slip `2 v / gauge`; the tracks' lateral
+    // resistance (their soil strength, dragged sideways along their length) slows it.
+    let kinematic = -2.0 * v / m.config.tracks.gauge_m;
+    println!("yaw rate {rate:.3} rad/s, kinematic {kinematic:.3}");
+    assert!(rate < 0.3 * kinematic && rate > kinematic, "yaw rate {rate} rad/s against {kinematic}");
+    let p = m.state.position;
+    let moved = (p[0] - start[0]).hypot(p[1] - start[1]);
+    assert!(moved < 0.5, "travelled {moved} m turning on the spot");
 }
