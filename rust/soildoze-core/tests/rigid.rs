@@ -398,3 +398,35 @@ fn opposite_belts_turn_it_on_the_spot_slower_than_the_belts_alone_would() {
     let moved = (p[0] - start[0]).hypot(p[1] - start[1]);
     assert!(moved < 0.5, "travelled {moved} m turning on the spot");
 }
+
+/// SoilDoze-v0 with the default (quasi-static) machine keeps the bytes it had before the
+/// rigid machine came in: the hash below was taken at commit 9df8caa, without rapier3d.
+/// (rapier's `enhanced-determinism` turns glam's trigonometry to `libm`; the quasi-static
+/// machine uses the standard library's.)
+#[test]
+fn the_default_machine_keeps_soildoze_v0_s_bytes() {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: f64| {
+        for b in x.to_bits().to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for seed in [0u64, 7] {
+        let mut t = GradingTask::new(&Scene::load("soildoze_v0", &[]).unwrap(), seed, None).unwrap();
+        let mut obs = vec![0.0; t.observation_len()];
+        for i in 0..200 {
+            let a = [((i as f64) * 0.37).sin(), ((i as f64) * 0.21).cos()];
+            let s = t.step(a);
+            t.observe(&mut obs);
+            obs.iter().for_each(|&v| eat(v));
+            eat(s.reward.total());
+            eat(if s.terminated { 1.0 } else { 0.0 });
+            s.blade_force.iter().for_each(|&v| eat(v));
+            if s.terminated {
+                break;
+            }
+        }
+    }
+    assert_eq!(format!("{h:016x}"), "dcaf7953517621e2");
+}

@@ -218,6 +218,14 @@ fn v3(a: [f64; 3]) -> DVec3 {
     DVec3::from_array(a)
 }
 
+/// The rotation by `angle` (rad) about y, with the standard library's `sin_cos`: rapier's
+/// `enhanced-determinism` switches glam's own trigonometry to `libm`, whose last bits
+/// differ, and the quasi-static machine's rollouts must keep theirs.
+pub(crate) fn rot_y(angle: f64) -> DMat3 {
+    let (s, c) = angle.sin_cos();
+    DMat3::from_cols(DVec3::new(c, 0.0, -s), DVec3::Y, DVec3::new(s, 0.0, c))
+}
+
 impl Ctl {
     /// The machine at rest on the ground of `soil` with its tracks centred on (x, y),
     /// heading `yaw`, arms lowered, blade at zero pitch, stepping `dt` s.
@@ -366,13 +374,13 @@ impl Ctl {
         let a = &self.config.arm;
         let pivot = v3(a.pivot_m);
         // Raising the arms turns them about +y the negative way (the front rises).
-        (pivot + DMat3::from_rotation_y(-self.lift) * (v3(a.blade_pivot_m) - pivot), -self.lift + self.pitch)
+        (pivot + rot_y(-self.lift) * (v3(a.blade_pivot_m) - pivot), -self.lift + self.pitch)
     }
 
     /// The cutting edge in the chassis frame.
     fn edge_in_chassis(&self) -> DVec3 {
         let (pivot, turn) = self.blade_in_chassis();
-        pivot + DMat3::from_rotation_y(turn) * v3(self.config.blade.edge_m)
+        pivot + rot_y(turn) * v3(self.config.blade.edge_m)
     }
 
     /// The blade's pose: its cutting edge, heading and face angle.
@@ -381,7 +389,7 @@ impl Ctl {
         let edge = self.to_world(self.edge_in_chassis());
         let a = self.config.blade.angle_deg.to_radians();
         // The face's direction from the edge towards its top.
-        let face = self.axes * (DMat3::from_rotation_y(turn) * DVec3::new(-a.cos(), 0.0, a.sin()));
+        let face = self.axes * (rot_y(turn) * DVec3::new(-a.cos(), 0.0, a.sin()));
         let (s, c) = self.yaw.sin_cos();
         let horiz = -(face.x * c + face.y * s);
         BladePose { edge: edge.to_array(), yaw: self.yaw, angle: face.z.atan2(horiz) }

@@ -53,7 +53,7 @@ use rapier3d_f64::prelude::*;
 use crate::config::CtlConfig;
 use crate::soil::state::GRAVITY;
 use crate::tool::blade::BladePose;
-use crate::vehicle::ctl::{bekker_sinkage, janosi_hanamoto, CtlCommand, CtlState};
+use crate::vehicle::ctl::{bekker_sinkage, janosi_hanamoto, rot_y, CtlCommand, CtlState};
 use crate::world::{SoilWorld, StepReport};
 
 /// Roller radius, m: small against the rollers' spacing.
@@ -94,12 +94,12 @@ fn arm_pose(cfg: &CtlConfig, lift: f64, pitch: f64) -> ArmPose {
     let a = &cfg.arm;
     let pivot = v3(a.pivot_m);
     // Raising the arms turns them about +y the negative way (the front rises).
-    let blade_pivot = pivot + DMat3::from_rotation_y(-lift) * (v3(a.blade_pivot_m) - pivot);
+    let blade_pivot = pivot + rot_y(-lift) * (v3(a.blade_pivot_m) - pivot);
     ArmPose { blade_pivot, arm_mid: 0.5 * (pivot + blade_pivot), turn: -lift + pitch }
 }
 
 fn edge_local(cfg: &CtlConfig, p: &ArmPose) -> DVec3 {
-    p.blade_pivot + DMat3::from_rotation_y(p.turn) * v3(cfg.blade.edge_m)
+    p.blade_pivot + rot_y(p.turn) * v3(cfg.blade.edge_m)
 }
 
 /// Mass, centre of mass and inertia of chassis, arms and blade at `p` (chassis frame).
@@ -374,7 +374,7 @@ impl RigidCtl {
         let p = arm_pose(&self.config, self.lift, self.pitch);
         let edge = origin + axes * edge_local(&self.config, &p);
         let a = self.config.blade.angle_deg.to_radians();
-        let face = axes * (DMat3::from_rotation_y(p.turn) * DVec3::new(-a.cos(), 0.0, a.sin()));
+        let face = axes * (rot_y(p.turn) * DVec3::new(-a.cos(), 0.0, a.sin()));
         let yaw = self.yaw();
         let (s, c) = yaw.sin_cos();
         let horiz = -(face.x * c + face.y * s);
