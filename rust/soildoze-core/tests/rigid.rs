@@ -323,6 +323,32 @@ fn a_scene_chooses_the_rigid_machine_and_the_task_ends_when_it_tips() {
 }
 
 #[test]
+fn on_a_15_degree_cross_slope_soildoze_v0_s_rigid_loader_drives_its_lane() {
+    let chassis_y = |task: &GradingTask| {
+        let mut info = Info::default();
+        task.carrier().add_info(&mut info);
+        match info.get("chassis_position_m") {
+            Some(InfoValue::Floats(p)) => p[1],
+            other => panic!("no chassis position: {other:?}"),
+        }
+    };
+    let scene = rigid_scene(&[("terrain.slope_y", OverrideValue::Float(15f64.to_radians().tan()))]);
+    let mut task = GradingTask::new(&scene, 0, None).unwrap();
+    let y0 = chassis_y(&task);
+    let lane_end = task.config.lane_end_x_m;
+    let mut steps = 0;
+    while !task.step([0.0, 0.0]).terminated {
+        steps += 1;
+        assert!(steps < 2 * task.lane_steps(), "the lane did not end");
+    }
+    let slid = (chassis_y(&task) - y0).abs();
+    println!("{steps} env steps, slid {slid:.3} m across the slope");
+    assert!(!task.carrier().tipped(), "tipped on 15 deg");
+    assert!(task.edge()[0] >= lane_end, "stopped at x = {} before the lane's end", task.edge()[0]);
+    assert!(slid < 0.3, "slid {slid} m down the slope over the lane");
+}
+
+#[test]
 fn an_unknown_dynamics_is_refused_naming_the_key() {
     let o = vec![("vehicle.dynamics".to_string(), OverrideValue::Str("floppy".into()))];
     let err = Scene::load("soildoze_v0", &o).unwrap_err().to_string();
