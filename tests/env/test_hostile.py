@@ -109,14 +109,19 @@ def test_a_refused_rig_command_leaves_the_terrain_as_it_was() -> None:
 
 
 def test_ctrl_c_stops_a_long_rig_run_within_a_second() -> None:
-    # An hour of blade motion at 1 ms steps would take minutes: SIGINT must end it.
+    # An hour of blade motion at 1 ms steps (3.6e6 steps) would take many minutes: SIGINT
+    # must end it.
     code = textwrap.dedent(
         """
         import soildoze
         rig = soildoze.BladeRig("blade_fee", dt_s=1e-3)
+        try:
+            soildoze.BladeRig("blade_fee", dt_s=1e-5).run(depth=0.1, speed=0.5, duration=3600.0)
+        except soildoze.InvalidArgument as e:
+            assert "duration" in str(e)
         print("ready", flush=True)
         try:
-            rig.run(depth=0.1, speed=0.5, duration=240.0)
+            rig.run(depth=0.1, speed=0.5, duration=3600.0)
             print("finished", flush=True)
         except KeyboardInterrupt:
             print("interrupted", flush=True)

@@ -11,9 +11,10 @@ use crate::world::{Ledger, SoilWorld};
 /// How often a long rig run asks whether it should stop, steps: a few ms of work at most.
 pub const INTERRUPT_CHECK_STEPS: usize = 256;
 
-/// Most physics steps of one rig call: over an hour at 1/60 s; each step records about 70
-/// values, so the series stay under 150 MB.
-pub const MAX_STEPS: usize = 250_000;
+/// Most physics steps of one rig call: an hour at 1 ms steps. Each step records about 70
+/// values, so the series reach 2 GB only at the limit and grow as the run goes (a long run
+/// is interruptible, `run_with`); 3,600 s at 1e-5 s is refused before it starts.
+pub const MAX_STEPS: usize = 3_600_000;
 
 /// Distances ahead of the cutting edge at which the series sample the terrain, m: 0 to
 /// 2 m (the seed's `d_cutoff`) every 0.1 m.
