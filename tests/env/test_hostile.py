@@ -219,3 +219,10 @@ def test_an_fee_outer_product_too_large_is_refused_before_it_is_copied() -> None
                      friction_angle=np.full((1, 20_000), 0.6), cohesion=0.0, unit_weight=17e3,
                      tool_friction_angle=0.2, adhesion=0.0, surcharge=0.0)
     assert time.monotonic() - t0 < 2.0
+
+
+def test_a_random_soil_that_is_neither_preset_nor_file_names_the_key() -> None:
+    with pytest.raises(soildoze.SceneError, match=r"task\.random_soils.*preset"):
+        gym.make("SoilDoze-v0", **{"task.random_soils": "sand,x"})
+    env = gym.make("SoilDoze-v0", **{"task.random_soils": "sand,clay"})
+    env.reset(seed=0)

@@ -122,6 +122,10 @@ impl GradingTask {
             field: e.field,
             message: e.message,
         })?;
+        // Every soil the seed may draw, checked now rather than when a seed first draws it.
+        for soil in &config.random_soils {
+            crate::soil::scene_material::check_material_name(soil, base_dir, "task.random_soils")?;
+        }
         let world = if config.random_soils.is_empty() {
             SoilWorld::new(scene, seed, base_dir)?
         } else {

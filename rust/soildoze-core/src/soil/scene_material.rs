@@ -75,25 +75,52 @@ pub fn strata_materials(scene: &Scene, base_dir: Option<&std::path::Path>) -> Si
             if SoilMaterial::preset_names().contains(&l.material.to_ascii_lowercase().as_str()) {
                 SoilMaterial::preset(&l.material)
             } else {
-                let path = match base_dir {
-                    Some(dir) if std::path::Path::new(&l.material).is_relative() => dir.join(&l.material),
-                    _ => std::path::PathBuf::from(&l.material),
-                };
+                let path = material_path(&l.material, base_dir);
                 if !path.exists() {
                     // Neither form matched: say what the two forms are.
                     return Err(SimError::Material {
                         source_name: l.material.clone(),
                         field: "material".into(),
-                        message: format!(
-                            "expected a soil preset ({}) or the path of a material TOML file \
-                             (such as envs/soils/sand.toml), got neither (no file at {})",
-                            SoilMaterial::preset_names().join(", "),
-                            path.display()
-                        ),
+                        message: neither_form(&path),
                     });
                 }
                 SoilMaterial::from_file(&path.to_string_lossy())
             }
         })
         .collect()
+}
+
+/// Where a material named by path is looked for: relative paths from `base_dir`.
+fn material_path(name: &str, base_dir: Option<&std::path::Path>) -> std::path::PathBuf {
+    match base_dir {
+        Some(dir) if std::path::Path::new(name).is_relative() => dir.join(name),
+        _ => std::path::PathBuf::from(name),
+    }
+}
+
+fn neither_form(path: &std::path::Path) -> String {
+    format!(
+        "expected a soil preset ({}) or the path of a material TOML file (such as \
+         envs/soils/sand.toml), got neither (no file at {})",
+        SoilMaterial::preset_names().join(", "),
+        path.display()
+    )
+}
+
+/// Checks that `name` is a preset or an existing material file (without reading it), the
+/// error naming `field`: for lists of soils drawn later, such as `task.random_soils`.
+pub fn check_material_name(name: &str, base_dir: Option<&std::path::Path>, field: &str) -> SimResult<()> {
+    if SoilMaterial::preset_names().contains(&name.to_ascii_lowercase().as_str()) {
+        return Ok(());
+    }
+    let path = material_path(name, base_dir);
+    if path.exists() {
+        Ok(())
+    } else {
+        Err(SimError::Scene {
+            source_name: name.to_owned(),
+            field: field.to_owned(),
+            message: neither_form(&path),
+        })
+    }
 }
