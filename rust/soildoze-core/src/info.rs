@@ -57,12 +57,4 @@ impl Info {
     pub fn get(&self, key: &str) -> Option<&InfoValue> {
         self.entries.iter().find(|(k, _)| *k == key).map(|(_, v)| v)
     }
-
-    /// The number of a `Float` key (`None` for a missing key or another kind).
-    pub fn get_float(&self, key: &str) -> Option<f64> {
-        match self.get(key) {
-            Some(InfoValue::Float(v)) => Some(*v),
-            _ => None,
-        }
-    }
 }

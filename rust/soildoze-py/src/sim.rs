@@ -406,11 +406,6 @@ fn render_side(task: &GradingTask, width: usize, height: usize) -> soildoze_core
     render_side_profile(&profile, width, height, &Style::default())
 }
 
-/// A float of an info (0 when absent: the reward terms are always present).
-fn info_float(info: &Info, key: &str) -> f64 {
-    info.get_float(key).unwrap_or(0.0)
-}
-
 /// `n` observations of `len` values, row-major, as an (n, len) float32 array.
 fn rows_f32(py: Python<'_>, n: usize, len: usize, obs: Vec<f64>) -> PyResult<Bound<'_, PyArray2<f32>>> {
     let arr = numpy::ndarray::Array2::from_shape_vec((n, len), obs.into_iter().map(|v| v as f32).collect())
@@ -552,10 +547,9 @@ impl PySimBatch {
         let batch = &mut self.batch;
         let infos = guarded(py, "step", || batch.step(&acts, &resets, &mut obs))?
             .map_err(|e| errors::to_py(py, e))?;
-        let rewards = infos.iter().map(|i| {
-            info_float(i, "reward_progress") + info_float(i, "reward_stall") + info_float(i, "reward_effort")
-        });
-        let rewards = PyArray1::from_vec(py, rewards.collect());
+        // The task's own report (a fresh task after a reset: reward 0, not terminated).
+        let rewards =
+            PyArray1::from_vec(py, self.batch.tasks.iter().map(|t| t.last().reward.total()).collect());
         let terminated = PyArray1::from_vec(
             py,
             self.batch.tasks.iter().zip(&resets).map(|(t, r)| r.is_none() && t.last().terminated).collect(),
