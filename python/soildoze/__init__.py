@@ -13,8 +13,9 @@ Importing the package registers the Gymnasium environments ``SoilDoze-v0`` (a co
 track loader grading heightfield soil: tracks with slip and sinkage, the blade on its arms
 following the chassis over the ground, the carved soil a surcharge pile),
 ``SoilDozeParticles-v0`` (the same with the disturbed soil as particles: fidelity) and
-``SoilDozeBlade-v0`` (the blade on a point-mass carrier, no tracks: speed):
-``gymnasium.make("SoilDoze-v0")``.
+``SoilDozeBlade-v0`` (the blade on a point-mass carrier, no tracks: speed), and
+``SoilDozeLevel-v0`` (spread dumped piles over a site, driving and steering the
+loader): ``gymnasium.make("SoilDoze-v0")``.
 
 The observation's layout is :mod:`soildoze.observation`; the research and benchmark
 tooling (datasets, estimator, soil map, studies, report) is :mod:`soildoze.research`
@@ -24,6 +25,7 @@ tooling (datasets, estimator, soil map, studies, report) is :mod:`soildoze.resea
 import gymnasium as _gym
 
 from soildoze._core import (
+    SITE_PROPRIO_NAMES,
     BladeRig,
     InvalidAction,
     InvalidArgument,
@@ -41,6 +43,7 @@ from soildoze._core import (
 from soildoze.baseline import grade_controller
 from soildoze.env import SoilDozeEnv
 from soildoze.fee import FEE_OUTPUT_KEYS, fee
+from soildoze.level import LevelPlanner, SoilDozeLevelEnv
 from soildoze.observation import PROPRIO_NAMES, proprio_index
 from soildoze.vector import SoilDozeVectorEnv
 
@@ -62,19 +65,34 @@ for _id, _scene in ENV_IDS.items():
             max_episode_steps=600,
         )
 
+#: The site-leveling id and its scene; its TimeLimit is 3 minutes at 10 Hz.
+LEVEL_ENV_IDS = {"SoilDozeLevel-v0": "soildoze_level_v0"}
+if "SoilDozeLevel-v0" not in _gym.registry:
+    _gym.register(
+        id="SoilDozeLevel-v0",
+        entry_point="soildoze.level:SoilDozeLevelEnv",
+        vector_entry_point="soildoze.vector:SoilDozeVectorEnv",
+        kwargs={"scene": "soildoze_level_v0"},
+        max_episode_steps=1800,
+    )
+
 __all__ = [
     "ENV_IDS",
     "FEE_OUTPUT_KEYS",
+    "LEVEL_ENV_IDS",
     "PROPRIO_NAMES",
+    "SITE_PROPRIO_NAMES",
     "BladeRig",
     "InvalidAction",
     "InvalidArgument",
+    "LevelPlanner",
     "MaterialError",
     "SceneError",
     "Sim",
     "SimBatch",
     "SoilDozeError",
     "SoilDozeEnv",
+    "SoilDozeLevelEnv",
     "SoilDozeVectorEnv",
     "SoilMaterial",
     "__version__",

@@ -25,11 +25,14 @@ __all__ = [
     "sim_soil_at",
     "__version__",
     "PROPRIO_NAMES",
+    "SITE_PROPRIO_NAMES",
 ]
 
 __version__: str
 #: The proprioception's names, in their order at the end of every observation.
 PROPRIO_NAMES: tuple[str, ...]
+#: A site task's (``SoilDozeLevel-v0``) proprioception's names, in order.
+SITE_PROPRIO_NAMES: tuple[str, ...]
 
 class SoilDozeError(Exception):
     """Base class of every SoilDoze error."""
@@ -179,6 +182,10 @@ class Sim:
         """The actions since the reset, clipped to [-1, 1], (n, 2)."""
     @property
     def observation_len(self) -> int: ...
+    @property
+    def action_len(self) -> int: ...
+    @property
+    def site_map_shape(self) -> tuple[int, int] | None: ...
     @property
     def map_shape(self) -> tuple[int, int]: ...
     @property

@@ -139,6 +139,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 15}
+    #: The action's values, in order.
+    _ACTION_NAMES: tuple[str, ...] = ("lift", "pitch")
 
     def __init__(
         self,
@@ -172,6 +174,12 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._soil = soil
         self._overrides = dict(overrides)
         self._sim = Sim(scene, soil, 0, **overrides)
+        if self._sim.action_len != len(self._ACTION_NAMES):
+            raise ValueError(
+                f"scene: expected a scene of {type(self).__name__} "
+                f"({len(self._ACTION_NAMES)} actions), got {scene!r}, a scene of "
+                f"{self._sim.action_len} actions (a site: use SoilDozeLevel-v0)"
+            )
         self.render_mode = render_mode
         self._render_size = (render_width, render_height)
         self._render_view = render_view
@@ -179,9 +187,14 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         bound = np.float32(self._sim.obs_bound)
         self.observation_space = spaces.Box(-bound, bound, (n,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._action_shape: tuple[int, ...] = (2,)
         fps = round(1.0 / (self._sim.dt * self._sim.frame_skip))
         self.metadata = {**self.metadata, "render_fps": fps}
         self._window: Any = None
+
+    def _observation(self, flat: NDArray[np.float32]) -> Any:
+        """The observation of the core's flat vector (here the vector itself)."""
+        return flat
 
     @property
     def lane_steps(self) -> int:
@@ -201,18 +214,18 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         episode_seed = int(self.np_random.integers(0, 2**63 - 1))
         with one_thread("reset"):
             obs, info = self._sim.reset(episode_seed)
-        return obs, info
+        return self._observation(obs), info
 
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         """Advances one control step (``frame_skip`` physics steps)."""
-        a = real_actions(action, (2,))
+        a = real_actions(action, self._action_shape)
         with one_thread("step"):
             obs, reward, terminated, info = self._sim.step(a.tolist())
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), False, info
+        return self._observation(obs), float(reward), bool(terminated), False, info
 
     def render(self) -> NDArray[np.uint8] | None:
         """An RGB frame (``rgb_array``) or a window (``human``, needs pygame-ce).

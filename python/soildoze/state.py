@@ -6,11 +6,13 @@ terrain seed of the last reset and the actions since then. Restoring resets with
 and replays the actions in Rust (``Sim.replay``), which costs a reset and the steps the
 episode has taken so far (21 ms after 250 steps of SoilDoze-v0, 8 ms on SoilDozeBlade-v0,
 far more with particles) and gives the original state bit for bit;
-the state itself is small (16 bytes per step, plus a JSON header). The env's random
+the state itself is small (8 bytes per action value a step: 16 on the lanes, 32 on
+SoilDozeLevel-v0, plus a JSON header). The env's random
 stream for later resets travels with it.
 
 Layout: :data:`MAGIC`, then the version and the header's length as two little-endian
-uint32, then the header (UTF-8 JSON), then the actions as little-endian float64 pairs.
+uint32, then the header (UTF-8 JSON), then the actions as little-endian float64 rows of the
+header's ``action_len`` values (2 when it has none).
 """
 
 from __future__ import annotations
@@ -46,18 +48,19 @@ def scene_header(sim: Sim, soil: str | None, overrides: dict[str, Any]) -> dict[
         "soil": soil,
         "overrides": json.loads(json.dumps(overrides, sort_keys=True)),
         "scene_sha256": scene_digest(sim),
+        "action_len": sim.action_len,
     }
 
 
 def encode(header: dict[str, Any], actions: NDArray[np.float64]) -> bytes:
-    """A state's bytes from its header and its (n, 2) actions."""
-    acts = np.ascontiguousarray(actions, dtype="<f8").reshape(-1, 2)
+    """A state's bytes from its header and its (n, ``header["action_len"]``) actions."""
+    acts = np.ascontiguousarray(actions, dtype="<f8").reshape(-1, int(header.get("action_len", 2)))
     text = json.dumps({**header, "version": STATE_VERSION, "n_actions": len(acts)}).encode()
     return MAGIC + _PREFIX.pack(STATE_VERSION, len(text)) + text + acts.tobytes()
 
 
 def decode(data: bytes, expected: dict[str, Any]) -> tuple[dict[str, Any], NDArray[np.float64]]:
-    """The header and (n, 2) actions of a state, checked against the env's scene header.
+    """The header and (n, k) actions of a state, checked against the env's scene header.
 
     Args:
         data: bytes from ``get_state``.
@@ -110,11 +113,12 @@ def decode(data: bytes, expected: dict[str, Any]) -> tuple[dict[str, Any], NDArr
         raise InvalidArgument(f"state: expected a header with {', '.join(missing)}, got none")
     n = int(header["n_actions"])
     body = data[start + size :]
-    if len(body) != 16 * n:
+    k = int(expected.get("action_len", 2))
+    if len(body) != 8 * k * n:
         raise InvalidArgument(
-            f"state: expected {16 * n} bytes of actions ({n} steps), got {len(body)}"
+            f"state: expected {8 * k * n} bytes of actions ({n} steps), got {len(body)}"
         )
-    actions = np.frombuffer(body, dtype="<f8").reshape(n, 2).astype(np.float64)
+    actions = np.frombuffer(body, dtype="<f8").reshape(n, k).astype(np.float64)
     return header, actions
 
 

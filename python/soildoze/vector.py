@@ -13,7 +13,9 @@ from numpy.typing import NDArray
 
 from soildoze import state as _state
 from soildoze._actions import one_thread, real_actions
-from soildoze._core import InvalidArgument, SimBatch
+from soildoze._core import InvalidArgument, Sim, SimBatch
+from soildoze.env import SoilDozeEnv
+from soildoze.level import SoilDozeLevelEnv, split_observation
 
 _VectorStep = tuple[
     NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
@@ -28,8 +30,9 @@ class SoilDozeVectorEnv(VectorEnv):
     same per-env random stream draws each episode's terrain, and the same core code steps
     it. Autoreset is ``NEXT_STEP`` (Gymnasium's default): the step after an episode ends
     resets that sub-env, ignoring its action, and returns its first observation with
-    reward 0. Truncation after ``max_episode_steps`` (the registration's, 600) is counted
-    here, as the single env's ``TimeLimit`` does.
+    reward 0. Truncation after ``max_episode_steps`` (the registration's: 600, or 1,800 on
+    ``SoilDozeLevel-v0``) is counted here, as the single env's ``TimeLimit`` does. A
+    site's observations are a ``Dict`` of batched arrays, as the single env's.
 
     ``get_state(i)`` and ``set_state(i, state)`` save and restore sub-env ``i``'s episode
     as the single env's ``get_state`` does (bytes of ``soildoze.state``: the terrain seed
@@ -42,7 +45,8 @@ class SoilDozeVectorEnv(VectorEnv):
         scene: scene name or path (as for the single env).
         num_envs: number of sub-envs.
         num_threads: Rust worker threads (default: one per CPU, at most ``num_envs``).
-        max_episode_steps: steps after which an episode is truncated.
+        max_episode_steps: steps after which an episode is truncated (default: the
+            registered id's of the scene, 600 for a lane and 1,800 for a site).
         soil: a preset or material file for every stratum.
         render_mode: only ``None`` (render a single env instead).
         **overrides: scene values, as for the single env.
@@ -55,7 +59,7 @@ class SoilDozeVectorEnv(VectorEnv):
         scene: str = "soildoze_v0",
         num_envs: int = 1,
         num_threads: int | None = None,
-        max_episode_steps: int = 600,
+        max_episode_steps: int | None = None,
         soil: str | None = None,
         render_mode: str | None = None,
         **overrides: float | int | bool | str,
@@ -74,18 +78,22 @@ class SoilDozeVectorEnv(VectorEnv):
         }
         self._batch = SimBatch(scene, num_envs, threads, soil, 0, **overrides)
         self.num_envs = num_envs
-        single = gym.make("SoilDoze-v0", scene=scene, soil=soil, **overrides)
+        single = _single_env(scene, soil, overrides)
         self.single_observation_space = single.observation_space
         self.single_action_space = single.action_space
+        # A site's Dict observation: the parts of the core's flat rows.
+        self._parts = single.parts if isinstance(single, SoilDozeLevelEnv) else None
         # The scene's identity as a single env of it states it: the states are alike.
-        self._scene_header = _state.scene_header(single.unwrapped.sim, soil, overrides)
+        self._scene_header = _state.scene_header(single.sim, soil, overrides)
         single.close()
         batch_space = gym.vector.utils.batch_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._action_shape = (num_envs, 2)
+        self._action_shape = (num_envs, *self.single_action_space.shape)  # type: ignore[misc]
         self.render_mode = None
-        self._max_steps = max_episode_steps
+        self._max_steps = (
+            max_episode_steps if max_episode_steps is not None else _registered_steps(scene)
+        )
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
@@ -123,7 +131,7 @@ class SoilDozeVectorEnv(VectorEnv):
             obs = self._batch.reset(seeds)
         self._elapsed[:] = 0
         self._needs_reset[:] = False
-        return obs, self._batch.infos()
+        return self._observation(obs), self._batch.infos()
 
     def step(self, actions: NDArray[np.float32]) -> _VectorStep:
         """Steps every sub-env (or resets those whose episode ended in the last step)."""
@@ -151,7 +159,11 @@ class SoilDozeVectorEnv(VectorEnv):
         if any_ended:
             truncated[ended] = False
         self._needs_reset = terminated | truncated
-        return obs, rewards, terminated, truncated, info
+        return self._observation(obs), rewards, terminated, truncated, info
+
+    def _observation(self, flat: NDArray[np.float32]) -> Any:
+        """The batch's observations: the core's (N, L) rows, or a site's Dict of them."""
+        return flat if self._parts is None else split_observation(flat, self._parts)
 
     def get_state(self, index: int) -> bytes:
         """Sub-env ``index``'s episode state, as versioned bytes for :meth:`set_state`.
@@ -211,3 +223,18 @@ class SoilDozeVectorEnv(VectorEnv):
         self._batch = SimBatch(kw.pop("scene"), n, threads, kw.pop("soil"), 0, **kw)
         for i, saved in enumerate(states):
             self.set_state(i, saved)
+
+
+def _single_env(scene: str, soil: str | None, overrides: dict[str, Any]) -> SoilDozeEnv:
+    """A single env of ``scene`` (the site env for a scene with a site), for its spaces."""
+    site = Sim(scene, soil, 0, **overrides).action_len == len(SoilDozeLevelEnv._ACTION_NAMES)
+    return (SoilDozeLevelEnv if site else SoilDozeEnv)(scene, soil=soil, **overrides)
+
+
+def _registered_steps(scene: str) -> int:
+    """The TimeLimit of the id registered with ``scene`` (600 for a scene of none)."""
+    for spec in gym.registry.values():
+        entry = spec.entry_point if isinstance(spec.entry_point, str) else ""
+        if spec.kwargs.get("scene") == scene and entry.startswith("soildoze."):
+            return int(spec.max_episode_steps or 600)
+    return 600

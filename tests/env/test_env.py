@@ -16,7 +16,7 @@ from gymnasium.utils.env_checker import check_env
 
 import soildoze
 
-IDS = list(soildoze.ENV_IDS)
+IDS = [*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS]
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -141,11 +141,18 @@ def _rollout(seed: int, env_id: str = "SoilDoze-v0") -> str:
     env = gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    digest = [obs.tobytes().hex()]
+    shape = env.action_space.shape
+
+    def raw(o: object) -> str:
+        # A site's Dict observation: every part, in order.
+        parts = o.values() if isinstance(o, dict) else [o]
+        return "".join(np.asarray(p).tobytes().hex() for p in parts)
+
+    digest = [raw(obs)]
     for _ in range(50):
-        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, shape).astype(np.float32))
         # Every info value too (the machine's tracks, attitude, FEE terms, ...).
-        digest.append(obs.tobytes().hex() + repr(float(r)) + repr(sorted(info.items())))
+        digest.append(raw(obs) + repr(float(r)) + repr(sorted(info.items())))
     return json.dumps(digest)
 
 
@@ -252,13 +259,16 @@ def test_the_side_profile_shows_the_ground_and_the_blade_where_they_are() -> Non
 def test_every_scene_steps_finite_without_ledger_drift(scene: str) -> None:
     """Every scene in envs/: grading scenes through the env, the others through the rig."""
     if scene.startswith("soildoze"):
-        env = gym.make("SoilDoze-v0", scene=scene)
+        site = scene in soildoze.LEVEL_ENV_IDS.values()
+        env = gym.make("SoilDozeLevel-v0" if site else "SoilDoze-v0", scene=scene)
         _, info = env.reset(seed=5)
         total0 = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
         rng = np.random.default_rng(5)
         for _ in range(60):
-            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-            assert np.all(np.isfinite(obs)) and np.isfinite(r)
+            a = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+            obs, r, term, trunc, info = env.step(a)
+            parts = obs.values() if isinstance(obs, dict) else [obs]
+            assert all(np.all(np.isfinite(p)) for p in parts) and np.isfinite(r)
             assert np.all(np.isfinite(info["blade_force_n"]))
         total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
         assert total == pytest.approx(total0, rel=1e-9)

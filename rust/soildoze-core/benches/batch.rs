@@ -6,6 +6,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use soildoze_core::config::Scene;
+use soildoze_core::env::task::Action;
 use soildoze_core::env::TaskBatch;
 
 fn per_call_us(scene: &Scene, n: usize, threads: usize) -> f64 {
@@ -23,7 +24,7 @@ fn per_call_us(scene: &Scene, n: usize, threads: usize) -> f64 {
         for k in 0..calls {
             // A slow, varied cut: the lift oscillates, the pitch holds.
             let lift = ((k as f64) * 0.05).sin() * 0.3 - 0.1;
-            let actions = vec![[lift, 0.0]; n];
+            let actions = vec![Action::from([lift, 0.0]); n];
             let resets: Vec<Option<u64>> = batch
                 .tasks
                 .iter()

@@ -567,8 +567,7 @@ impl SoilWorld {
         let back = self.blade.height * pose.angle.cos() + self.blade.thickness + 0.5 * cell;
         let backing = velocity[0] * f[0] + velocity[1] * f[1] < 0.0;
         for k in 0..n {
-            let Some(PileSection { area, tan_repose: tan, height: h, reach: b, .. }) = self.pile_section(k)
-            else {
+            let Some(PileSection { area, height: h, reach: b, .. }) = self.pile_section(k) else {
                 continue;
             };
             let [x, y] = self.blade.slice_xy(pose, k);
@@ -577,6 +576,16 @@ impl SoilWorld {
                 self.release_slice(k, x, y, f, b);
                 continue;
             }
+            // Spreading: the edge, above the ground by -depth, strikes the load off at its
+            // height: the pile fills the strip the slice passed this step up to the edge.
+            if self.scene.pile.spread_under_edge && travel > 0.0 && depth < 0.0 {
+                let frac = (-depth * travel / area).min(1.0);
+                self.pile_to_ground(k, frac, (x, y), (f, lat), (-travel, travel), 0.5 * w_s, (false, false));
+            }
+            // What is left after spreading (all of it without).
+            let Some(PileSection { area, tan_repose: tan, reach: b, .. }) = self.pile_section(k) else {
+                continue;
+            };
             // Over the top: what stands above the blade falls behind it.
             let max_area = top * top / (2.0 * tan);
             if area > max_area {

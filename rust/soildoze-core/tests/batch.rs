@@ -2,6 +2,7 @@
 //! wants a reset; after one it steps as a fresh batch does.
 
 use soildoze_core::config::{OverrideValue, Scene};
+use soildoze_core::env::task::Action;
 use soildoze_core::env::TaskBatch;
 use soildoze_core::SimError;
 
@@ -18,7 +19,7 @@ fn an_interrupted_batch_step_stops_part_way_and_wants_a_reset() {
     let mut batch = TaskBatch::new(&scene, n, 0, 1, None).unwrap();
     let len = batch.tasks[0].observation_len();
     let mut obs = vec![0.0; n * len];
-    let actions = vec![[-0.5, 0.2]; n];
+    let actions = vec![Action::from([-0.5, 0.2]); n];
     let mut asked = 0;
     let r = batch.step_with(&actions, &vec![None; n], &mut obs, &mut || {
         asked += 1;
@@ -39,7 +40,7 @@ fn an_interrupted_batch_step_stops_part_way_and_wants_a_reset() {
     assert!(!batch.needs_reset());
     let mut fresh = TaskBatch::new(&scene, n, 100, 2, None).unwrap();
     let mut obs2 = vec![0.0; n * len];
-    let acts: Vec<[f64; 2]> = (0..n).map(|i| [0.1 * i as f64 / n as f64, 0.0]).collect();
+    let acts: Vec<Action> = (0..n).map(|i| Action::from([0.1 * i as f64 / n as f64, 0.0])).collect();
     let a = batch.step(&acts, &vec![None; n], &mut obs).unwrap();
     let b = fresh.step(&acts, &vec![None; n], &mut obs2).unwrap();
     assert_eq!(
@@ -60,7 +61,7 @@ fn a_batch_step_that_is_never_interrupted_equals_its_sub_envs_stepped_alone() {
     let mut obs = vec![0.0; n * len];
     let resets: Vec<Option<u64>> =
         (0..n).map(|i| if i % 3 == 1 { Some(90 + i as u64) } else { None }).collect();
-    let actions: Vec<[f64; 2]> = (0..n).map(|i| [i as f64 / n as f64 - 0.5, 0.1]).collect();
+    let actions: Vec<Action> = (0..n).map(|i| Action::from([i as f64 / n as f64 - 0.5, 0.1])).collect();
     let mut asked = 0;
     let infos = batch.step_with(&actions, &resets, &mut obs, &mut || {
         asked += 1;

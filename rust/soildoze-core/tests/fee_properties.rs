@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use soildoze_core::assets;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand, RigProfile};
-use soildoze_core::soil::fee::{factors, fee, FeeInput, FeeOutput, SingularFallback};
+use soildoze_core::soil::fee::{factors, fee, FeeInput, FeeOutput, SingularFallback, SEED_WEDGE_MIN_FRICTION};
 use soildoze_core::soil::material::SoilMaterial;
 use soildoze_core::tool::blade::{BladePose, KEEP_ALIVE_MAX_STEPS};
 use soildoze_core::world::SoilWorld;
@@ -93,7 +93,10 @@ proptest! {
     fn nonnegative_and_at_the_least_resistance_angle(i in physical_input()) {
         let o = fee(&i, &FB);
         prop_assert!(all_finite(&o) && o.force >= 0.0, "{i:?} -> {o:?}");
-        if !o.singular && o.beta > 1e-3 {
+        // The seed's argmin N_gamma where it is well posed: phi and alpha + phi from 5 deg
+        // (below, the FEE blends towards the least-force wedge: soil::fee's module docs).
+        let seed = i.friction_angle.min(i.surface_angle + i.friction_angle) >= SEED_WEDGE_MIN_FRICTION;
+        if seed && !o.singular && o.beta > 1e-3 {
             let at = |b: f64| factors(b, i.blade_angle, i.surface_angle, i.friction_angle, i.tool_friction_angle).n_gamma;
             let b_hi = PI - (i.tool_friction_angle + i.blade_angle + i.friction_angle);
             if o.beta + 1e-3 < b_hi {

@@ -174,7 +174,7 @@ fn a_replayed_episode_is_the_original_bit_for_bit() {
         }
         assert_eq!(task.seed(), 11);
         assert_eq!(task.actions().len(), 40);
-        assert!(task.actions().iter().flatten().all(|v| (-1.0..=1.0).contains(v)));
+        assert!(task.actions().iter().flat_map(|a| a.as_slice()).all(|v| (-1.0..=1.0).contains(v)));
         let mut copy = GradingTask::replay(&scene, task.seed(), task.actions(), None).unwrap();
         let (mut a, mut b) = (vec![0.0; task.observation_len()], vec![0.0; task.observation_len()]);
         for k in 0..20 {

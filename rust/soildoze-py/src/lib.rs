@@ -379,5 +379,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The proprioception's names, in their order at the end of every observation.
     m.add("PROPRIO_NAMES", pyo3::types::PyTuple::new(m.py(), soildoze_core::env::task::PROPRIO_NAMES)?)?;
+    m.add(
+        "SITE_PROPRIO_NAMES",
+        pyo3::types::PyTuple::new(m.py(), soildoze_core::env::task::SITE_PROPRIO_NAMES)?,
+    )?;
     Ok(())
 }

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use soildoze_core::config::Scene;
 use soildoze_core::env::batch::TaskBatch;
-use soildoze_core::env::task::{MAP_CLIP_M, PROPRIO_LEN};
+use soildoze_core::env::task::{Action, MAP_CLIP_M, PROPRIO_LEN, SITE_PROPRIO_LEN};
 use soildoze_core::env::GradingTask;
 use soildoze_core::info::{Info, InfoValue};
 use soildoze_core::vehicle::Part;
@@ -129,25 +129,35 @@ fn info_columns<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
-/// An (n, 2) float64 array of actions as rows, refusing a wrong shape or a non-finite value.
-fn action_rows(py: Python<'_>, actions: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 2]>> {
+/// An (n, k) float64 array of actions as rows, k the task's action length, refusing a
+/// wrong shape or a non-finite value.
+fn action_rows(py: Python<'_>, actions: &PyReadonlyArray2<'_, f64>, k: usize) -> PyResult<Vec<Action>> {
     let a = actions.as_array();
-    if a.shape()[1] != 2 {
+    if a.shape()[1] != k {
         let got = format!("shape {:?}", a.shape());
-        return Err(errors::to_py(py, SimError::invalid("actions", "shape (n, 2)", got)));
+        return Err(errors::to_py(py, SimError::invalid("actions", &format!("shape (n, {k})"), got)));
     }
     if let Some(v) = a.iter().find(|v| !v.is_finite()) {
         return Err(errors::to_py(py, SimError::invalid("actions", "finite values", v)));
     }
-    Ok(a.outer_iter().map(|r| [r[0], r[1]]).collect())
+    Ok(a.outer_iter().filter_map(|r| Action::from_slice(&r.to_vec())).collect())
 }
 
-/// Actions as an (n, 2) float64 array.
-fn actions_array<'py>(py: Python<'py>, actions: &[[f64; 2]]) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let flat: Vec<f64> = actions.iter().flatten().copied().collect();
-    let arr = numpy::ndarray::Array2::from_shape_vec((actions.len(), 2), flat)
+/// Actions as an (n, k) float64 array, k the task's action length.
+fn actions_array<'py>(py: Python<'py>, actions: &[Action], k: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let flat: Vec<f64> = actions.iter().flat_map(|a| a.as_slice().iter().copied()).collect();
+    let arr = numpy::ndarray::Array2::from_shape_vec((actions.len(), k), flat)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     Ok(PyArray2::from_owned_array(py, arr))
+}
+
+/// What a task's action holds, for messages.
+fn action_names(k: usize) -> &'static str {
+    if k == 4 {
+        "(left belt, right belt, lift, pitch)"
+    } else {
+        "(lift, pitch)"
+    }
 }
 
 impl PySim {
@@ -196,7 +206,8 @@ impl PySim {
         Ok((self.observe(py), info))
     }
 
-    /// One env step under `action` = (lift, pitch) in [-1, 1] (clipped). A NaN, infinite
+    /// One env step under `action` = (lift, pitch) in [-1, 1] (clipped; on a site (left
+    /// belt, right belt, lift, pitch)). A NaN, infinite
     /// or wrongly sized action raises `InvalidAction` and leaves the state unchanged.
     /// Returns (observation, reward, terminated, info).
     #[allow(clippy::type_complexity)]
@@ -206,11 +217,12 @@ impl PySim {
         action: Vec<f64>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
         let t = errors::types(py)?;
-        if action.len() != 2 {
+        let k = self.task.action_len();
+        if action.len() != k {
             return Err(errors::raise(
                 py,
                 &t.invalid_action,
-                format!("action: expected 2 values (lift, pitch), got {}", action.len()),
+                format!("action: expected {k} values {}, got {}", action_names(k), action.len()),
             ));
         }
         if let Some((i, v)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -230,7 +242,7 @@ impl PySim {
                 "step: the episode has terminated; call reset() before stepping again".to_owned(),
             ));
         }
-        let a = [action[0], action[1]];
+        let a = Action::from_slice(&action).expect("the length was checked");
         let task = &mut self.task;
         let (step, info) = guarded(py, "step", || {
             let step = task.step(a);
@@ -246,17 +258,31 @@ impl PySim {
         self.task.seed()
     }
 
-    /// The actions applied since the reset, clipped to [-1, 1], as an (n, 2) float64 array.
+    /// The actions applied since the reset, clipped to [-1, 1], as an (n, k) float64
+    /// array (k = `action_len`).
     #[getter]
     fn actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        actions_array(py, self.task.actions())
+        actions_array(py, self.task.actions(), self.task.action_len())
     }
 
-    /// Resets with terrain `seed` and steps `actions` (n, 2): the state, bit for bit, of
+    /// Values in an action: 2 (lift, pitch) on a lane, 4 (left belt, right belt, lift,
+    /// pitch) on a site.
+    #[getter]
+    fn action_len(&self) -> usize {
+        self.task.action_len()
+    }
+
+    /// A site's coarse error map's shape (blocks along x, across y), or None on a lane.
+    #[getter]
+    fn site_map_shape(&self) -> Option<(usize, usize)> {
+        self.task.config.site.as_ref().map(|s| (s.site_map_cells[0], s.site_map_cells[1]))
+    }
+
+    /// Resets with terrain `seed` and steps `actions` (n, `action_len`): the state, bit for bit, of
     /// the episode that was reset and stepped so (the core is deterministic). Costs one
     /// step per action, run with the GIL released; on an error the state is unchanged.
     fn replay(&mut self, py: Python<'_>, seed: u64, actions: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
-        let acts = action_rows(py, &actions)?;
+        let acts = action_rows(py, &actions, self.task.action_len())?;
         self.rebuilding = true;
         let task = &mut self.task;
         guarded(py, "replay", || task.replay_in_place(seed, &acts))?;
@@ -321,7 +347,11 @@ impl PySim {
     /// Length of the proprioception vector.
     #[getter]
     fn proprio_len(&self) -> usize {
-        PROPRIO_LEN
+        if self.task.config.site.is_some() {
+            SITE_PROPRIO_LEN
+        } else {
+            PROPRIO_LEN
+        }
     }
 
     /// Observations are clipped to +- this.
@@ -373,7 +403,7 @@ impl PySim {
 /// The top view of `task`: the whole grid, the machine's outlines, the blade, particles.
 fn render_top(task: &GradingTask, width: usize, height: usize) -> soildoze_core::SimResult<Frame> {
     let g = &task.world.grid;
-    let target = vec![task.config.target_height_m; g.nx() * g.ny()];
+    let target = task.target_heights();
     let e = task.edge();
     let half = 0.5 * task.world.blade.width;
     let (parts, yaw) = task.carrier().outlines();
@@ -412,8 +442,7 @@ const BODY_M: [f64; 2] = [0.35, 1.1];
 /// edge at the grade's height, in the heading's frame.
 fn render_chase(task: &GradingTask, width: usize, height: usize) -> soildoze_core::SimResult<Frame> {
     let g = &task.world.grid;
-    let grade = task.config.target_height_m;
-    let target = vec![grade; g.nx() * g.ny()];
+    let target = task.target_heights();
     let (parts, _) = task.carrier().outlines();
     let mut solids: Vec<Solid> = parts
         .into_iter()
@@ -439,7 +468,7 @@ fn render_chase(task: &GradingTask, width: usize, height: usize) -> soildoze_cor
     let base = [side(-1.0), side(1.0), behind(side(1.0)), behind(side(-1.0))];
     solids.push(Solid::prism(base, up, [45, 45, 45]));
     let particles: Vec<[f64; 3]> = task.world.particles.as_ref().map_or_else(Vec::new, |p| p.pos.clone());
-    let camera = Camera::chase([e[0], e[1], grade], pose.yaw, &Chase::default());
+    let camera = Camera::chase([e[0], e[1], task.target().at(e[0])], pose.yaw, &Chase::default());
     let objects = Objects { solids: &solids, particles: &particles };
     render_camera(g, Some(&target), &camera, &objects, width, height, &Style::default())
 }
@@ -457,7 +486,7 @@ fn render_side(task: &GradingTask, width: usize, height: usize) -> soildoze_core
     let s: Vec<f64> =
         std::iter::once(ox).chain(centres).chain(std::iter::once(ox + g.nx() as f64 * cell)).collect();
     let ground: Vec<f64> = s.iter().map(|&x| g.sample(x, e[1])).collect();
-    let target = vec![task.config.target_height_m; s.len()];
+    let target: Vec<f64> = s.iter().map(|&x| task.target().at(x)).collect();
     let blade = &task.world.blade;
     // The face leans back from the edge at `angle` from the horizontal.
     let angle = task.pose().angle;
@@ -550,14 +579,14 @@ impl PySimBatch {
         self.batch.needs_reset()
     }
 
-    /// Episode `index`'s terrain seed and its actions since that reset, clipped, (n, 2).
+    /// Episode `index`'s terrain seed and its actions since that reset, clipped, (n, k).
     fn episode<'py>(&self, py: Python<'py>, index: usize) -> PyResult<(u64, Bound<'py, PyArray2<f64>>)> {
         let task = self.task_at(py, index)?;
-        Ok((task.seed(), actions_array(py, task.actions())?))
+        Ok((task.seed(), actions_array(py, task.actions(), task.action_len())?))
     }
 
     /// Puts episode `index` in the state of one reset with `seed` and stepped with
-    /// `actions` (n, 2), as `Sim.replay` does; the other episodes are untouched.
+    /// `actions` (n, k), as `Sim.replay` does; the other episodes are untouched.
     fn replay_one(
         &mut self,
         py: Python<'_>,
@@ -565,8 +594,8 @@ impl PySimBatch {
         seed: u64,
         actions: PyReadonlyArray2<'_, f64>,
     ) -> PyResult<()> {
-        self.task_at(py, index)?;
-        let acts = action_rows(py, &actions)?;
+        let k = self.task_at(py, index)?.action_len();
+        let acts = action_rows(py, &actions, k)?;
         let batch = &mut self.batch;
         guarded(py, "replay_one", || batch.replay_one(index, seed, &acts))?.map_err(|e| errors::to_py(py, e))
     }
@@ -578,7 +607,7 @@ impl PySimBatch {
         interruptible(py, "reset_some", |stop| batch.reset_some_with(&indices, &seeds, stop))
     }
 
-    /// Steps every episode under its row of `actions` (N, 2), in parallel; sub-env `i`
+    /// Steps every episode under its row of `actions` (N, `action_len`), in parallel; sub-env `i`
     /// is reset with seed `resets[i]` instead when that is not None (the vector env's
     /// autoreset: its action is ignored). Returns (observations (N, L) float32, rewards
     /// (N,), terminated (N,), info: a dict of per-sub-env arrays with every key of the
@@ -603,16 +632,21 @@ impl PySimBatch {
             return Err(errors::raise(py, &t.base, BATCH_STOPPED.to_owned()));
         }
         let n = self.batch.tasks.len();
+        let k = self.batch.tasks[0].action_len();
         let actions: PyReadonlyArray2<'py, f64> =
             errors::real_array(py, actions, "actions")?.extract().map_err(|_| {
-                errors::raise(py, &t.invalid_action, format!("actions: expected shape ({n}, 2), got another"))
+                errors::raise(
+                    py,
+                    &t.invalid_action,
+                    format!("actions: expected shape ({n}, {k}), got another"),
+                )
             })?;
         let a = actions.as_array();
-        if a.shape() != [n, 2] {
+        if a.shape() != [n, k] {
             return Err(errors::raise(
                 py,
                 &t.invalid_action,
-                format!("actions: expected shape ({n}, 2), got {:?}", a.shape()),
+                format!("actions: expected shape ({n}, {k}), got {:?}", a.shape()),
             ));
         }
         if let Some(v) = a.iter().find(|v| !v.is_finite()) {
@@ -630,7 +664,7 @@ impl PySimBatch {
                 SimError::invalid("resets", &format!("{n} entries (a seed or None)"), got),
             ));
         }
-        let acts: Vec<[f64; 2]> = a.outer_iter().map(|r| [r[0], r[1]]).collect();
+        let acts: Vec<Action> = a.outer_iter().filter_map(|r| Action::from_slice(&r.to_vec())).collect();
         let len = self.batch.tasks[0].observation_len();
         let mut obs = vec![0.0; n * len];
         let batch = &mut self.batch;

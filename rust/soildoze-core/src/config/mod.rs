@@ -14,7 +14,7 @@ pub use scene::{
     BladeConfig, CompactionConfig, ErosionConfig, FeeConfig, GridConfig, LayerConfig, OverrideValue,
     PileConfig, Scene, SoilConfig, VehicleDynamics, VehicleSceneConfig,
 };
-pub use task::TaskConfig;
+pub use task::{SiteConfig, TaskConfig};
 pub use terrain::{MoundSpec, NoiseSpec, RampSpec, RutSpec, TerrainSpec};
 pub use validate::{ensure, ensure_count, FieldError, Validate};
 pub use vehicle::{ArmConfig, ChassisConfig, CtlConfig, TrackConfig, VehicleBladeConfig};

@@ -134,6 +134,13 @@ pub struct PileConfig {
     /// evens out per step, in [0, 0.5].
     #[serde(default = "lateral_default")]
     pub lateral_exchange: f64,
+    /// Spreading: a blade advancing with its edge above the ground strikes off the load
+    /// it carries at the edge's height, the pile filling the strip it passed up to the
+    /// edge (as long as the pile lasts). Off, the pile rides over such ground until the
+    /// gap passes its height and is then left as a windrow. On in `SoilDozeLevel-v0`,
+    /// whose task is spreading; off in the lane scenes, whose trained figures are of it.
+    #[serde(default)]
+    pub spread_under_edge: bool,
 }
 
 fn lateral_default() -> f64 {
@@ -142,7 +149,7 @@ fn lateral_default() -> f64 {
 
 impl Default for PileConfig {
     fn default() -> Self {
-        Self { lateral_exchange: lateral_default() }
+        Self { lateral_exchange: lateral_default(), spread_under_edge: false }
     }
 }
 
@@ -568,6 +575,16 @@ impl Scene {
             let (x0, x1) = (g.origin_m[0], g.origin_m[0] + g.length_m);
             bound(ensure("task.lane_start_x_m", t.lane_start_x_m, x0..=x1))?;
             bound(ensure("task.lane_end_x_m", t.lane_end_x_m, x0..=x1))?;
+            if let Some(site) = &t.site {
+                // The site lies on the grid: its grade is the grid's.
+                let (y0, y1) = (g.origin_m[1], g.origin_m[1] + g.width_m);
+                for v in site.site_x_m {
+                    bound(ensure("task.site.site_x_m", v, x0..=x1))?;
+                }
+                for v in site.site_y_m {
+                    bound(ensure("task.site.site_y_m", v, y0..=y1))?;
+                }
+            }
         }
         Ok(())
     }

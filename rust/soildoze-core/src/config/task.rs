@@ -63,7 +63,73 @@ pub struct TaskConfig {
     /// as one comma-separated string (`random_soils="sand,clay"`).
     #[serde(default)]
     pub random_soils: Vec<String>,
+    /// A site to level (`SoilDozeLevel-v0`) instead of a lane: the agent drives the belts
+    /// too, and the grade is measured over the site. None: the lane task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site: Option<SiteConfig>,
 }
+
+/// `[task.site]`: a rectangular site with piles dumped on it, to spread to a target grade
+/// whose cut and fill balance. The machine starts heading +x with its edge at
+/// `task.lane_start_x_m`, at `site_start_y_m`; the lane's end plays no part.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteConfig {
+    /// World x extent of the site, m: where the grade is measured.
+    pub site_x_m: [f64; 2],
+    /// World y extent of the site, m.
+    pub site_y_m: [f64; 2],
+    /// World y of the edge's centre at the start, m.
+    #[serde(default)]
+    pub site_start_y_m: f64,
+    /// Number of dumped piles, drawn uniformly in `[lo, hi]`.
+    pub pile_count: [usize; 2],
+    /// Solid-plus-void (bulk) volume of each pile, m^3, drawn uniformly in `[lo, hi]`: a
+    /// cone of the top stratum's loose soil at its angle of repose.
+    pub pile_volume_m3: [f64; 2],
+    /// Pile centres keep this far inside the site's edges, m.
+    pub pile_margin_m: f64,
+    /// The target grade is a plane through the site's mean surface (after dumping: cut and
+    /// fill balance) rising along x with a slope drawn uniformly in `[-s, s]`, m/m.
+    pub grade_slope_max: f64,
+    /// The episode is terminated, leveled, when the site's RMS error is below this, m.
+    pub tolerance_rms_m: f64,
+    /// Reward per env step (time cost, >= 0, subtracted).
+    pub time_penalty: f64,
+    /// Reward on tipping over or leaving the site (>= 0, subtracted).
+    pub fail_penalty: f64,
+    /// The coarse map of the site's error in the observation: blocks along x and y.
+    pub site_map_cells: [usize; 2],
+    /// The episode ends (failed) when the edge leaves the site by more than this, m.
+    pub bounds_margin_m: f64,
+}
+
+impl Validate for SiteConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        for (f, r) in [("task.site.site_x_m", self.site_x_m), ("task.site.site_y_m", self.site_y_m)] {
+            ensure(f, r[0], -1e4..=1e4)?;
+            ensure(f, r[1], (Bound::Excluded(r[0]), Bound::Included(1e4)))?;
+        }
+        ensure("task.site.site_start_y_m", self.site_start_y_m, self.site_y_m[0]..=self.site_y_m[1])?;
+        ensure_count("task.site.pile_count", self.pile_count[0], 0..=MAX_PILES)?;
+        ensure_count("task.site.pile_count", self.pile_count[1], self.pile_count[0]..=MAX_PILES)?;
+        ensure("task.site.pile_volume_m3", self.pile_volume_m3[0], 0.0..=1e3)?;
+        ensure("task.site.pile_volume_m3", self.pile_volume_m3[1], self.pile_volume_m3[0]..=1e3)?;
+        let half = 0.5 * (self.site_x_m[1] - self.site_x_m[0]).min(self.site_y_m[1] - self.site_y_m[0]);
+        ensure("task.site.pile_margin_m", self.pile_margin_m, 0.0..half)?;
+        ensure("task.site.grade_slope_max", self.grade_slope_max, 0.0..=0.2)?;
+        ensure("task.site.tolerance_rms_m", self.tolerance_rms_m, 0.0..=10.0)?;
+        ensure("task.site.time_penalty", self.time_penalty, 0.0..)?;
+        ensure("task.site.fail_penalty", self.fail_penalty, 0.0..)?;
+        ensure_count("task.site.site_map_cells", self.site_map_cells[0], 1..=MAX_MAP_SIDE)?;
+        ensure_count("task.site.site_map_cells", self.site_map_cells[1], 1..=MAX_MAP_SIDE)?;
+        ensure("task.site.bounds_margin_m", self.bounds_margin_m, 0.0..=100.0)?;
+        Ok(())
+    }
+}
+
+/// Most piles a site may have dumped on it.
+pub const MAX_PILES: usize = 64;
 
 impl Validate for TaskConfig {
     fn validate(&self) -> Result<(), FieldError> {
@@ -121,6 +187,9 @@ impl Validate for TaskConfig {
                     self.random_soils
                 ),
             ));
+        }
+        if let Some(site) = &self.site {
+            site.validate()?;
         }
         Ok(())
     }

@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::Scene;
 use crate::env::helpers::Helpers;
-use crate::env::task::{GradingTask, TaskTemplate};
+use crate::env::task::{Action, GradingTask, TaskTemplate};
 use crate::error::{SimError, SimResult};
 use crate::info::Info;
 
@@ -61,7 +61,7 @@ impl std::fmt::Debug for TaskBatch {
 struct Job<'a> {
     task: &'a mut GradingTask,
     seed: &'a mut u64,
-    action: [f64; 2],
+    action: Action,
     reset: Option<u64>,
     obs: &'a mut [f64],
     info: &'a mut Option<Info>,
@@ -161,7 +161,7 @@ impl TaskBatch {
 
     /// Puts episode `i` in the state of one reset with `seed` and stepped with `actions`
     /// (`GradingTask::replay_in_place`); with `i` out of range nothing changes.
-    pub fn replay_one(&mut self, i: usize, seed: u64, actions: &[[f64; 2]]) -> SimResult<()> {
+    pub fn replay_one(&mut self, i: usize, seed: u64, actions: &[Action]) -> SimResult<()> {
         let n = self.tasks.len();
         if i >= n {
             return Err(SimError::invalid("index", &format!("an index below {n}"), i));
@@ -253,7 +253,7 @@ impl TaskBatch {
     /// `n x observation_len`) and returns each episode's info, fresh after a reset.
     pub fn step(
         &mut self,
-        actions: &[[f64; 2]],
+        actions: &[Action],
         resets: &[Option<u64>],
         obs: &mut [f64],
     ) -> SimResult<Vec<Info>> {
@@ -267,7 +267,7 @@ impl TaskBatch {
     /// Bad arguments change nothing.
     pub fn step_with(
         &mut self,
-        actions: &[[f64; 2]],
+        actions: &[Action],
         resets: &[Option<u64>],
         obs: &mut [f64],
         interrupted: &mut dyn FnMut() -> bool,
@@ -288,7 +288,7 @@ impl TaskBatch {
     /// The parallel part of [`Self::step_with`], its arguments checked.
     fn step_jobs(
         &mut self,
-        actions: &[[f64; 2]],
+        actions: &[Action],
         resets: &[Option<u64>],
         obs: &mut [f64],
         len: usize,

@@ -61,6 +61,14 @@ impl GradingTask {
             }
         }
         self.carrier().add_info(&mut d);
+        if self.config.site.is_some() {
+            d.float("reward_time", s.reward.time);
+            d.float("reward_fail", s.reward.fail);
+            d.flag("leveled", s.leveled);
+            d.flag("out_of_bounds", s.out_of_bounds);
+            let t = self.target();
+            d.floats("target_grade", &[t.z0, t.slope, t.x_ref]);
+        }
         d
     }
 }

@@ -67,8 +67,10 @@
 //!   `gamma d^2 / 2 + 2 c d` on a smooth vertical wall; between, `beta` moves from one to
 //!   the other with a smoothstep weight in `phi`, so `F` is continuous in `phi`.
 //!   [`failure_wedge`] stays the seed's `argmin N_gamma`; [`fee_wedge`] is the FEE's.
-//!   (Not covered: a surface falling at `alpha -> -phi` with `phi >= 5 deg` degenerates the
-//!   same way, `alpha + phi` playing `phi`'s part; it keeps the seed's wedge.)
+//!   A surface falling ahead at `alpha -> -phi` degenerates the same way, `alpha + phi`
+//!   playing `phi`'s part (`beta* -> 0`, `N_c -> inf`: a blade cutting the far flank of a
+//!   dumped pile met 5e14 N/m of cohesion term and the cap), so the blend's weight is of
+//!   `min(phi, alpha + phi)`: the seed's wedge wherever both are at least 5 deg.
 //! - **Direction of the soil-tool friction.** The seed smooths `delta` and `c_a` with
 //!   `tanh(-C1 v.i_b)`, the blade's velocity along its own face, which changes sign where
 //!   the face passes vertical although the wedge still slides up it: the friction flipped
@@ -402,7 +404,9 @@ fn least_force_beta(t: &Trig, hi: f64, [wg, wc, wq, wa]: [f64; 4]) -> Option<f64
 #[inline]
 fn wedge_for(t: &Trig, input: &FeeInput) -> Option<FailureWedge> {
     let (beta_n, sb, cb) = solve_beta(t)?;
-    let s = seed_weight(input.friction_angle);
+    // A surface falling ahead at alpha < 0 leaves the wedge alpha + phi of friction (t.a):
+    // as alpha -> -phi, argmin N_gamma degenerates as it does at phi -> 0.
+    let s = seed_weight(input.friction_angle.min(t.a));
     if s >= 1.0 {
         return Some(factors_at(t, beta_n, sb, cb));
     }

@@ -63,6 +63,11 @@ pub trait Carrier: std::fmt::Debug + Send + Sync {
         Err(SimError::invalid("belts", "a carrier with tracks", "the point-mass carrier"))
     }
 
+    /// The belts' top speed, m/s, the speed of a belt command of 1 (0 without belts).
+    fn top_belt_speed(&self) -> f64 {
+        0.0
+    }
+
     /// The belt speed commands held now (None without belts).
     fn belts(&self) -> Option<[f64; 2]> {
         None

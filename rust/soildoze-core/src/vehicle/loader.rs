@@ -119,7 +119,12 @@ impl<M: TrackedMachine> Loader<M> {
     /// The machine of `config` heading +x at rest, its blade's edge at `edge_x` and
     /// `task.start_edge_height_m` above the ground there.
     pub fn new(config: CtlConfig, task: &TaskConfig, world: &SoilWorld, edge_x: f64, dt: f64) -> Self {
-        let ctl: M = place(config, world, edge_x, task.start_edge_height_m, dt);
+        Self::new_at(config, task, world, [edge_x, 0.0], dt)
+    }
+
+    /// [`Self::new`] with the edge's centre at world `edge` (x, y).
+    pub fn new_at(config: CtlConfig, task: &TaskConfig, world: &SoilWorld, edge: [f64; 2], dt: f64) -> Self {
+        let ctl: M = place(config, world, edge, task.start_edge_height_m, dt);
         let (p, q) = (ctl.config().arm.pivot_m, ctl.config().arm.blade_pivot_m);
         let reach = (q[0] - p[0]).hypot(q[2] - p[2]);
         Self {
@@ -141,21 +146,22 @@ impl<M: TrackedMachine> Loader<M> {
     }
 }
 
-/// The machine heading +x with its blade's edge at `edge_x` and `height` m above the
-/// ground there, at rest.
-fn place<M: TrackedMachine>(cfg: CtlConfig, world: &SoilWorld, edge_x: f64, height: f64, dt: f64) -> M {
+/// The machine heading +x with its blade's edge centred at `edge` (x, y) and `height` m
+/// above the ground there, at rest.
+fn place<M: TrackedMachine>(cfg: CtlConfig, world: &SoilWorld, edge: [f64; 2], height: f64, dt: f64) -> M {
+    let [edge_x, y] = edge;
     let above = |c: &M| {
         let e = c.blade_pose().edge;
         e[2] - world.grid.sample(e[0], e[1]) - height
     };
     let mut x = edge_x;
-    let mut ctl = M::build(cfg.clone(), world, x, 0.0, 0.0, dt);
+    let mut ctl = M::build(cfg.clone(), world, x, y, 0.0, dt);
     // The edge's reach and height both change with the lift angle: alternate a bisection
     // of the angle for the height with a shift of the machine for the reach.
     for _ in 0..4 {
         x -= ctl.blade_pose().edge[0] - edge_x;
         let lift = ctl.state().lift;
-        ctl = M::build(cfg.clone(), world, x, 0.0, 0.0, dt);
+        ctl = M::build(cfg.clone(), world, x, y, 0.0, dt);
         ctl.set_arms(world, lift, 0.0);
         let [lo, hi] = ctl.config().arm.limits_rad;
         let (mut a, mut b) = (lo, hi);
@@ -249,6 +255,10 @@ impl<M: TrackedMachine> Carrier for Loader<M> {
 
     fn belts(&self) -> Option<[f64; 2]> {
         Some(self.belts)
+    }
+
+    fn top_belt_speed(&self) -> f64 {
+        self.ctl.config().tracks.max_speed_m_s
     }
 
     fn clone_box(&self) -> Box<dyn Carrier> {

@@ -366,9 +366,13 @@ fn force_is_continuous_in_phi_from_zero_to_ten_degrees() {
 
 #[test]
 fn fee_keeps_the_seeds_failure_angle_from_five_degrees() {
-    // Where argmin N_gamma is well posed the FEE is the seed's, whatever the loads.
-    for phi_deg in [5.0, 5.5, 10.0, 30.0, 45.0] {
+    // Where argmin N_gamma is well posed (phi and alpha + phi from 5 deg) the FEE is the
+    // seed's, whatever the loads.
+    for phi_deg in [5.0, 5.5, 7.0, 10.0, 30.0, 45.0] {
         for (rho_deg, alpha_deg, delta_deg) in [(80.0, 0.0, 15.0), (60.0, 3.0, 5.0), (100.0, -2.0, 20.0)] {
+            if phi_deg + alpha_deg < 5.0 {
+                continue;
+            }
             let mut i = input(0.3, rho_deg * DEG, alpha_deg * DEG, phi_deg * DEG, delta_deg * DEG);
             (i.cohesion, i.adhesion, i.surcharge) = (50e3, 10e3, 5e3);
             let seed = failure_wedge(i.blade_angle, i.surface_angle, i.friction_angle, i.tool_friction_angle);
@@ -468,6 +472,42 @@ fn face_angle_sweep_force_rises_for_every_preset() {
             assert_eq!((moving, by_parts.force, by_parts.beta), (i, out.force, out.beta));
             assert!(out.force >= 0.99 * prev, "{name} at {} deg: {prev} -> {}", rho / DEG, out.force);
             prev = out.force;
+        }
+    }
+}
+
+#[test]
+fn a_surface_falling_towards_minus_phi_stays_bounded_and_continuous() {
+    // The far flank of a dumped pile: loose loam (phi 26 deg, c 3 kPa), the blade at 34-60
+    // deg to the surface, 0.2 m deep, the surface falling from phi - 10 deg to past phi.
+    // argmin N_gamma ran to beta = 0 there (N_c -> inf, 5e14 N/m of cohesion term). Now:
+    // no singular flag, the force far below the fallback's cap the degenerate wedge ran
+    // into, and continuous: no step over 1 % per 0.01 deg. Per 0.5 deg the steepest step
+    // is 10.5 % (rho 34, alpha + phi 3.5 deg), where the blend sheds the seed's force as it
+    // rises towards the degenerate limit: under 15 %.
+    let fb = SingularFallback::default();
+    let phi = 26.0;
+    let cap = fb.force(0.2);
+    for rho in [34.0, 45.0, 60.0] {
+        for delta in [18.0, -18.0] {
+            let at = |alpha_deg: f64| {
+                let mut i = input(0.2, rho * DEG, alpha_deg * DEG, phi * DEG, delta * DEG);
+                (i.cohesion, i.adhesion, i.unit_weight) = (3e3, 0.0, 15e3);
+                fee(&i, &fb)
+            };
+            for (step, tol) in [(0.5, 0.15), (0.01, 0.01)] {
+                let n = (15.0 / step) as usize;
+                let mut prev = at(-phi + 10.0);
+                for k in 1..=n {
+                    let alpha = -phi + 10.0 - step * k as f64;
+                    let now = at(alpha);
+                    assert!(!now.singular, "rho={rho} delta={delta} alpha={alpha}: singular");
+                    assert!(now.force < 0.05 * cap, "rho={rho} alpha={alpha}: {} N/m, the cap {cap}", now.force);
+                    let jump = (now.force - prev.force).abs() / prev.force.min(now.force);
+                    assert!(jump < tol, "rho={rho} delta={delta} alpha={alpha}: {} -> {}", prev.force, now.force);
+                    prev = now;
+                }
+            }
         }
     }
 }

@@ -1,0 +1,115 @@
+"""SoilDozeLevel-v0: the site task's spaces, vector env, state, bounds and baselines."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import soildoze
+from soildoze.level import SoilDozeLevelEnv
+
+
+def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> bool:
+    return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_the_spaces_are_a_dict_of_maps_and_four_actions() -> None:
+    env = gym.make("SoilDozeLevel-v0")
+    obs, info = env.reset(seed=0)
+    assert isinstance(env.observation_space, gym.spaces.Dict)
+    assert {k: v.shape for k, v in obs.items()} == {
+        "ego": (256,),
+        "site": (96,),
+        "proprio": (len(soildoze.SITE_PROPRIO_NAMES),),
+    }
+    assert env.unwrapped.map_shapes == {"ego": (16, 16), "site": (12, 8)}
+    assert env.action_space.shape == (4,)
+    assert env.spec is not None and env.spec.max_episode_steps == 1800
+    # The coarse map is the site's error: its blocks' mean is the (balanced) net, 0.
+    assert abs(float(obs["site"].mean())) < 1e-3
+    assert info["rms_error_m"] > 0.05 and not info["leveled"]
+
+
+def test_a_wrong_action_is_refused_naming_its_shape_and_changes_nothing() -> None:
+    env = gym.make("SoilDozeLevel-v0")
+    env.reset(seed=1)
+    before = env.unwrapped.get_state()
+    with pytest.raises(soildoze.InvalidAction, match=r"expected shape \(4,\)"):
+        env.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(soildoze.InvalidAction, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+    assert env.unwrapped.get_state() == before
+
+
+def test_a_lane_env_refuses_a_site_scene_and_names_the_id_to_use() -> None:
+    with pytest.raises(ValueError, match="SoilDozeLevel-v0"):
+        gym.make("SoilDoze-v0", scene="soildoze_level_v0")
+
+
+def test_the_vector_env_equals_the_single_envs() -> None:
+    n, steps = 3, 40
+    venv = gym.make_vec("SoilDozeLevel-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    singles = [gym.make("SoilDozeLevel-v0") for _ in range(n)]
+    obs, _ = venv.reset(seed=10)
+    firsts = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    for i in range(n):
+        assert _same({k: v[i] for k, v in obs.items()}, firsts[i])
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        obs, r, term, trunc, info = venv.step(a)
+        for i, e in enumerate(singles):
+            o, ri, ti, _, inf = e.step(a[i])
+            assert _same({k: v[i] for k, v in obs.items()}, o)
+            assert r[i] == ri and term[i] == ti
+            assert info["rms_error_m"][i] == inf["rms_error_m"]
+            assert info["out_of_bounds"][i] == inf["out_of_bounds"]
+
+
+def test_a_copy_steps_on_as_the_original_would() -> None:
+    env = SoilDozeLevelEnv()
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+    copied = copy.deepcopy(env)
+    a = rng.uniform(-1, 1, (10, 4)).astype(np.float32)
+    for row in a:
+        o1, r1, *_ = env.step(row)
+        o2, r2, *_ = copied.step(row)
+        assert _same(o1, o2) and r1 == r2
+
+
+def test_backing_off_the_site_fails_the_episode() -> None:
+    env = gym.make("SoilDozeLevel-v0")
+    env.reset(seed=0)
+    for _ in range(200):
+        _, r, term, trunc, info = env.step(np.array([-1, -1, 0.3, 0], dtype=np.float32))
+        if term:
+            break
+    assert term and info["out_of_bounds"] and info["reward_fail"] == -1.0
+    terms = ("progress", "stall", "effort", "time", "fail")
+    assert r == pytest.approx(sum(info[f"reward_{k}"] for k in terms), abs=1e-12)
+
+
+def test_the_planner_drives_its_passes_inside_the_site_and_the_ledger_holds() -> None:
+    """The scripted planner: backs up, turns square, pushes a lane, and again, for 600 steps."""
+    env = gym.make("SoilDozeLevel-v0")
+    obs, info = env.reset(seed=20000)
+    total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    planner = soildoze.LevelPlanner()
+    phases = set()
+    xs = []
+    for _ in range(600):
+        obs, r, term, trunc, info = env.step(planner(obs))
+        phases.add(planner.phase)
+        xs.append(float(info["edge_m"][0]))
+        assert not term, "the planner left the site or tipped the machine"
+    assert {"back", "turn", "push"} <= phases
+    # It reached the site's far edge on a push and backed up to its start.
+    assert max(xs) >= 12.0 and min(xs) < -1.0
+    now = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    assert now == pytest.approx(total, rel=1e-9)
