@@ -65,7 +65,7 @@ for _id, _scene in ENV_IDS.items():
             max_episode_steps=600,
         )
 
-#: The site-leveling id and its scene; its TimeLimit is 3 minutes at 10 Hz.
+#: The site-leveling id and its scene; its TimeLimit is 5 minutes at 10 Hz.
 LEVEL_ENV_IDS = {"SoilDozeLevel-v0": "soildoze_level_v0"}
 if "SoilDozeLevel-v0" not in _gym.registry:
     _gym.register(
@@ -73,7 +73,7 @@ if "SoilDozeLevel-v0" not in _gym.registry:
         entry_point="soildoze.level:SoilDozeLevelEnv",
         vector_entry_point="soildoze.vector:SoilDozeVectorEnv",
         kwargs={"scene": "soildoze_level_v0"},
-        max_episode_steps=1800,
+        max_episode_steps=3000,
     )
 
 __all__ = [

@@ -96,7 +96,7 @@ class SoilDozeLevelEnv(SoilDozeEnv):
     ``reward_progress`` (the reduction of the site's volume error ``sum |h - target| dA``
     as a share of the episode's initial error: leveling the site totals about 1),
     ``reward_stall`` (-0.002 per stalled step: travel commanded, none made),
-    ``reward_effort`` (-0.0002 times the squared action), ``reward_time`` (-0.0002 per
+    ``reward_effort`` (-0.0002 times the squared action), ``reward_time`` (-0.0001 per
     step) and ``reward_fail`` (-1 on tipping over or leaving the site). Each is in
     ``info``; they sum to the reward.
 
@@ -104,7 +104,7 @@ class SoilDozeLevelEnv(SoilDozeEnv):
     Terminated when the site is level (RMS error within ``task.site.tolerance_rms_m``,
     3 cm; ``info["leveled"]``), when the edge leaves the site by more than 4 m
     (``info["out_of_bounds"]``) or the machine tips over (the rigid machine,
-    ``vehicle.dynamics="rigid"``: ``info["tipped"]``); truncated after 1,800 steps (3
+    ``vehicle.dynamics="rigid"``: ``info["tipped"]``); truncated after 3,000 steps (5
     minutes at 10 Hz) by the registered ``TimeLimit``. A stall is not an end: the machine
     can back out of it.
 
@@ -150,30 +150,46 @@ class SoilDozeLevelEnv(SoilDozeEnv):
 
 
 _P = {name: i for i, name in enumerate(SITE_PROPRIO_NAMES)}
+#: The loader's edge ahead of its middle (between the tracks), m (envs/vehicles/ctl.toml).
+_REACH_M = 2.1
 
 
 class LevelPlanner:
     """A scripted pass planner for ``SoilDozeLevel-v0``: the baseline a policy must beat.
 
-    It levels the site in passes along +x, as an operator spreads dumped piles. Each pass
-    takes the lane (a blade's width across) with the most soil above the target in the
-    observation's coarse site map, backs up to the lane's start with the blade raised,
-    turns square to +x, and pushes along the lane to the site's far edge, steering onto
-    its centreline. While pushing, the edge takes a bite of at most ``bite_m`` below the
-    surface just ahead and never goes below the target grade, so a pile is cut down in
-    layers over several passes, and the soil carried over low ground is spread to the
-    target (the blade strikes it off at the edge's height); SoilDoze-v0's stall guard
-    lifts the edge when the soil resists more than the tracks can push. It reads only the
-    observation (the edge's place and heading on the site, the maps, its height over the
-    target, the forces): one planner per env, reset with it.
+    It levels the site pile by pile, in short passes, as an operator spreads dumped piles.
+    Each pass picks the block of the observation's coarse site map with the most soil above
+    the target, and pushes through it along x towards the side of its row that lacks more
+    soil: it drives (backing up when the start lies behind) to a point
+    ``run_up_m`` short of the block on its centreline with the blade raised, turns square
+    to the push direction, then pushes with the edge taking a bite of at most ``bite_m``
+    below the highest ground ahead and never below the target grade, steering onto the
+    centreline. A pile is shaved in layers over several passes, and the blade spreads what
+    it carries over the low ground beyond to the target. The pass ends once the blade has
+    passed the block by ``run_out_m`` and no longer carries soil (the soil's force along
+    travel under ``spent_ratio`` of the pull), or at the site's edge ahead. Its starts lie
+    inside the site (``run_up_m`` shortened near an edge), so turning there keeps the
+    machine on the grid. SoilDoze-v0's stall
+    guard lifts the edge when the soil resists more than the tracks can push, and a pass
+    (or a drive to its start) that makes no headway for ``stuck_steps`` is given up: the
+    machine backs straight out as long, then plans again. It reads only
+    the observation (the edge's place and heading on the site, the maps, its height over
+    the target, the forces): one planner per env, reset with it.
 
     Args:
         site_x_m: the site's x extent, m (the scene's).
         site_y_m: the site's y extent, m.
-        lane_width_m: width of a lane across, m (under the blade's 2.13 m, for overlap).
-        bite_m: deepest cut below the surface ahead, m.
+        bite_m: deepest cut below the highest ground ahead, m.
+        run_up_m: where a push starts, short of the block's centre, m.
+        run_out_m: how far past the block's centre a push goes at least, m.
+        spent_ratio: the soil's force along travel over the pull below which the blade
+            carries nothing.
+        look_rows: rows of the ego map ahead of the edge (0.25 m each) whose highest
+            ground the bite is taken below.
+        stuck_steps: push steps in a row with no travel (under a tenth of the push speed)
+            after which the pass is given up, and the machine backs out.
         push_speed: belt command while pushing (1 is 1 m/s).
-        back_speed: belt command while backing up.
+        travel_speed: belt command while driving to a push's start.
         ego_shape: the observation's ego map's shape (the env's ``map_shapes``).
         site_shape: its site map's shape.
     """
@@ -182,24 +198,33 @@ class LevelPlanner:
         self,
         site_x_m: tuple[float, float] = (0.0, 12.0),
         site_y_m: tuple[float, float] = (-4.0, 4.0),
-        lane_width_m: float = 2.0,
-        bite_m: float = 0.15,
+        bite_m: float = 0.35,
+        run_up_m: float = 2.5,
+        run_out_m: float = 1.5,
+        spent_ratio: float = 0.02,
+        look_rows: int = 3,
+        stuck_steps: int = 20,
         push_speed: float = 0.8,
-        back_speed: float = 1.0,
+        travel_speed: float = 1.0,
         ego_shape: tuple[int, int] = (16, 16),
         site_shape: tuple[int, int] = (12, 8),
     ) -> None:
         """Builds the planner; see the class docstring."""
         self.ego_shape, self.site_shape = ego_shape, site_shape
         self.site_x_m, self.site_y_m = site_x_m, site_y_m
-        self.lane_width_m, self.bite_m = lane_width_m, bite_m
-        self.push_speed, self.back_speed = push_speed, back_speed
+        self.bite_m, self.run_up_m, self.run_out_m = bite_m, run_up_m, run_out_m
+        self.spent_ratio = spent_ratio
+        self.look_rows = look_rows
+        self.stuck_steps = stuck_steps
+        self.push_speed, self.travel_speed = push_speed, travel_speed
         self.reset()
 
     def reset(self) -> None:
         """Forgets the pass under way (call at each episode's reset)."""
-        self.lane_y: float | None = None
         self.phase = "plan"
+        self.stuck = 0  # push steps in a row without travel
+        self.block = (0.0, 0.0)  # the pass's block centre, world (x, y), m
+        self.direction = 1.0  # +1 pushes along +x, -1 along -x
 
     def _place(self, p: NDArray[np.float64]) -> tuple[float, float, float]:
         """The edge's world (x, y) and heading from the proprioception."""
@@ -208,18 +233,35 @@ class LevelPlanner:
         y = 0.5 * (y0 + y1) + 0.5 * (y1 - y0) * p[_P["site_y"]]
         return x, y, math.atan2(p[_P["heading_sin"]], p[_P["heading_cos"]])
 
-    def _plan(self, site: NDArray[np.float64]) -> float:
-        """The centreline y of the lane with the most soil above the target."""
-        (y0, y1) = self.site_y_m
-        across = site.shape[1]
-        block = (y1 - y0) / across
-        excess = np.clip(site, 0.0, None).sum(axis=0)
-        # Lanes a blade wide, centred every half block, inside the site.
-        half = 0.5 * self.lane_width_m
-        centres = np.arange(y0 + half, y1 - half + 1e-9, 0.5 * block)
-        mids = y0 + (np.arange(across) + 0.5) * block
-        scores = [excess[np.abs(mids - c) < half].sum() for c in centres]
-        return float(centres[int(np.argmax(scores))])
+    def _plan(self, site: NDArray[np.float64]) -> None:
+        """The next pass: the block with the most soil above the target, pushed to the middle."""
+        (x0, x1), (y0, y1) = self.site_x_m, self.site_y_m
+        i, j = np.unravel_index(int(np.argmax(site)), site.shape)
+        bx, by = (x1 - x0) / site.shape[0], (y1 - y0) / site.shape[1]
+        # The blade's centreline no nearer a side than half its width.
+        y = float(np.clip(y0 + (j + 0.5) * by, y0 + 1.0, y1 - 1.0))
+        x = x0 + (i + 0.5) * bx
+        self.block = (x, y)
+        # Towards the side of the block's row that lacks more soil (the fill it needs).
+        row = site[:, j]
+        lack_ahead, lack_behind = -row[i + 1 :].clip(None, 0).sum(), -row[:i].clip(None, 0).sum()
+        self.direction = 1.0 if lack_ahead >= lack_behind else -1.0
+
+    def _stuck(self, p: NDArray[np.float64], speed: float) -> bool:
+        """Counts the steps in a row without travel under ``speed``; true past the limit."""
+        moving = p[_P["speed_ratio"]] * math.copysign(1.0, speed) >= 0.1 * abs(speed)
+        self.stuck = 0 if moving else self.stuck + 1
+        return self.stuck > self.stuck_steps
+
+    def _back_out(self, carry: float, pitch: float) -> NDArray[np.float32]:
+        """Backs straight out for ``stuck_steps`` steps, blade raised, then plans anew."""
+        if self.phase != "back out":
+            self.phase, self.stuck = "back out", 0
+        self.stuck += 1
+        if self.stuck > self.stuck_steps:
+            self.phase, self.stuck = "plan", 0
+        b = -self.travel_speed
+        return np.array([b, b, carry, pitch], dtype=np.float32)
 
     def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """The action for one observation of ``SoilDozeLevel-v0``."""
@@ -227,22 +269,44 @@ class LevelPlanner:
         x, y, yaw = self._place(p)
         pitch = float(np.clip(-p[_P["pitch_rad"]] / 0.2, -1.0, 1.0))
         carry = float(np.clip((0.3 - p[_P["edge_above_ground_m"]]) / 0.1, -1.0, 1.0))
-        start_x = self.site_x_m[0] - 1.5
-        if self.phase == "plan" or self.lane_y is None:
-            site = np.asarray(obs["site"], dtype=np.float64).reshape(self.site_shape)
-            self.lane_y = self._plan(site)
-            self.phase = "back"
-        if self.phase == "back":
-            # Reverse towards the lane's start: the travel direction is -heading.
-            dx, dy = start_x - x, self.lane_y - y
-            if dx > -0.2:
+        d = self.direction
+        heading = 0.0 if d > 0 else math.pi
+        if self.phase == "back out":
+            return self._back_out(carry, pitch)
+        if self.phase == "plan":
+            self._plan(np.asarray(obs["site"], dtype=np.float64).reshape(self.site_shape))
+            self.phase = "approach"
+            d = self.direction
+            heading = 0.0 if d > 0 else math.pi
+        bx, by = self.block
+        if self.phase == "approach":
+            # Steer the machine's middle (the edge's reach behind it), not the edge: backing
+            # up with the edge as the guide point would steer it like a trailer. Its start
+            # puts the edge run_up_m short of the block once turned to the push.
+            cx, cy = x - _REACH_M * math.cos(yaw), y - _REACH_M * math.sin(yaw)
+            # The edge's start inside the site, so that turning there keeps the machine
+            # on the grid.
+            (x0, x1) = self.site_x_m
+            sx = float(np.clip(bx - d * self.run_up_m, x0 + 0.5, x1 - 0.5))
+            dx, dy = sx - d * _REACH_M - cx, by - cy
+            if math.hypot(dx, dy) < 0.3:
                 self.phase = "turn"
             else:
-                err = _wrap(math.atan2(dy, dx) - (yaw + math.pi))
-                left, right = _drive(-self.back_speed, err)
+                # Forward to a start ahead of the machine, backing up to one behind it.
+                ahead = dx * math.cos(yaw) + dy * math.sin(yaw) >= 0.0
+                travel = yaw if ahead else yaw + math.pi
+                err = _wrap(math.atan2(dy, dx) - travel)
+                speed = self.travel_speed if ahead else -self.travel_speed
+                if abs(err) > math.radians(60.0):
+                    # Far off the way: turn on the spot first.
+                    turn = float(np.clip(err / 0.3, -0.5, 0.5))
+                    return np.array([-turn, turn, carry, pitch], dtype=np.float32)
+                if self._stuck(p, speed):
+                    return self._back_out(carry, pitch)
+                left, right = _drive(speed, err)
                 return np.array([left, right, carry, pitch], dtype=np.float32)
         if self.phase == "turn":
-            err = _wrap(math.atan2(self.lane_y - y, 2.0) - yaw)
+            err = _wrap(heading - yaw)
             if abs(err) < math.radians(3.0):
                 self.phase = "push"
             else:
@@ -253,18 +317,26 @@ class LevelPlanner:
         # met at its top and shaved in layers, the ground beyond graded to the target.
         ego = np.asarray(obs["ego"], dtype=np.float64).reshape(self.ego_shape)
         mid, first = ego.shape[1] // 2, 4  # row 4 lies at the edge (0.25 * 4 - 1 m)
-        ahead = float(ego[first:, mid - 4 : mid + 4].max())
+        ahead = float(ego[first : first + self.look_rows, mid - 4 : mid + 4].max())
         want = max(0.0, ahead - self.bite_m)
         lift = -(p[_P["edge_above_target_m"]] - want) / 0.1
+        past = d * (x - bx)
+        # SoilDoze-v0's stall guard, its slow-down half once the machine is under way.
+        slow = (0.5 * self.push_speed - p[_P["speed_ratio"]]) / 0.3
         guard = max(
             (p[_P["resistance_ratio"]] - 0.6) / 0.15,
-            (0.5 * self.push_speed - p[_P["speed_ratio"]]) / 0.3 if x > start_x + 1.0 else 0.0,
+            slow if past > 1.0 - self.run_up_m else 0.0,
         )
         if guard > 0.0:
             lift = max(lift, guard)
-        err = _wrap(math.atan2(self.lane_y - y, 1.5) - yaw)
+        # Steer along the push direction onto the centreline, 1.5 m ahead.
+        err = _wrap(math.atan2(by - y, 1.5 * d) - yaw)
         left, right = _drive(self.push_speed, err)
-        if x >= self.site_x_m[1]:
+        (x0, x1) = self.site_x_m
+        spent = p[_P["force_x_ratio"]] < self.spent_ratio
+        if self._stuck(p, self.push_speed):
+            return self._back_out(carry, pitch)
+        if (past > self.run_out_m and spent) or (x > x1 if d > 0 else x < x0):
             self.phase = "plan"
         return np.array([left, right, float(np.clip(lift, -1.0, 1.0)), pitch], dtype=np.float32)
 

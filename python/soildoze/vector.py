@@ -30,7 +30,7 @@ class SoilDozeVectorEnv(VectorEnv):
     same per-env random stream draws each episode's terrain, and the same core code steps
     it. Autoreset is ``NEXT_STEP`` (Gymnasium's default): the step after an episode ends
     resets that sub-env, ignoring its action, and returns its first observation with
-    reward 0. Truncation after ``max_episode_steps`` (the registration's: 600, or 1,800 on
+    reward 0. Truncation after ``max_episode_steps`` (the registration's: 600, or 3,000 on
     ``SoilDozeLevel-v0``) is counted here, as the single env's ``TimeLimit`` does. A
     site's observations are a ``Dict`` of batched arrays, as the single env's.
 
@@ -46,7 +46,7 @@ class SoilDozeVectorEnv(VectorEnv):
         num_envs: number of sub-envs.
         num_threads: Rust worker threads (default: one per CPU, at most ``num_envs``).
         max_episode_steps: steps after which an episode is truncated (default: the
-            registered id's of the scene, 600 for a lane and 1,800 for a site).
+            registered id's of the scene, 600 for a lane and 3,000 for a site).
         soil: a preset or material file for every stratum.
         render_mode: only ``None`` (render a single env instead).
         **overrides: scene values, as for the single env.

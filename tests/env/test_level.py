@@ -27,7 +27,7 @@ def test_the_spaces_are_a_dict_of_maps_and_four_actions() -> None:
     }
     assert env.unwrapped.map_shapes == {"ego": (16, 16), "site": (12, 8)}
     assert env.action_space.shape == (4,)
-    assert env.spec is not None and env.spec.max_episode_steps == 1800
+    assert env.spec is not None and env.spec.max_episode_steps == 3000
     # The coarse map is the site's error: its blocks' mean is the (balanced) net, 0.
     assert abs(float(obs["site"].mean())) < 1e-3
     assert info["rms_error_m"] > 0.05 and not info["leveled"]
@@ -95,21 +95,27 @@ def test_backing_off_the_site_fails_the_episode() -> None:
     assert r == pytest.approx(sum(info[f"reward_{k}"] for k in terms), abs=1e-12)
 
 
-def test_the_planner_drives_its_passes_inside_the_site_and_the_ledger_holds() -> None:
-    """The scripted planner: backs up, turns square, pushes a lane, and again, for 600 steps."""
+@pytest.mark.parametrize("seed", [20000, 20001])
+def test_the_planner_spreads_the_piles_inside_the_site_and_the_ledger_holds(seed: int) -> None:
+    """A whole episode of the scripted planner: it stays on the site and cuts the error.
+
+    On these held-out sites it ends at 0.53 and 0.39 of the initial RMS error (README,
+    "SoilDozeLevel-v0"); under 0.65 leaves room for the machine's noise-free changes, not
+    for a planner that no longer spreads.
+    """
     env = gym.make("SoilDozeLevel-v0")
-    obs, info = env.reset(seed=20000)
+    obs, info = env.reset(seed=seed)
     total = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
+    rms0 = info["rms_error_m"]
     planner = soildoze.LevelPlanner()
     phases = set()
-    xs = []
-    for _ in range(600):
+    while True:
         obs, r, term, trunc, info = env.step(planner(obs))
         phases.add(planner.phase)
-        xs.append(float(info["edge_m"][0]))
-        assert not term, "the planner left the site or tipped the machine"
-    assert {"back", "turn", "push"} <= phases
-    # It reached the site's far edge on a push and backed up to its start.
-    assert max(xs) >= 12.0 and min(xs) < -1.0
+        if term or trunc:
+            break
+    assert not info["out_of_bounds"], "the planner left the site"
+    assert {"approach", "turn", "push"} <= phases
+    assert info["rms_error_m"] < 0.65 * rms0, f"RMS {rms0:.3f} -> {info['rms_error_m']:.3f} m"
     now = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     assert now == pytest.approx(total, rel=1e-9)

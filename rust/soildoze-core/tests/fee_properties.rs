@@ -6,7 +6,9 @@ use proptest::prelude::*;
 use soildoze_core::assets;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand, RigProfile};
-use soildoze_core::soil::fee::{factors, fee, FeeInput, FeeOutput, SingularFallback, SEED_WEDGE_MIN_FRICTION};
+use soildoze_core::soil::fee::{
+    factors, fee, FeeInput, FeeOutput, SingularFallback, SEED_WEDGE_MIN_FRICTION,
+};
 use soildoze_core::soil::material::SoilMaterial;
 use soildoze_core::tool::blade::{BladePose, KEEP_ALIVE_MAX_STEPS};
 use soildoze_core::world::SoilWorld;

@@ -502,9 +502,18 @@ fn a_surface_falling_towards_minus_phi_stays_bounded_and_continuous() {
                     let alpha = -phi + 10.0 - step * k as f64;
                     let now = at(alpha);
                     assert!(!now.singular, "rho={rho} delta={delta} alpha={alpha}: singular");
-                    assert!(now.force < 0.05 * cap, "rho={rho} alpha={alpha}: {} N/m, the cap {cap}", now.force);
+                    assert!(
+                        now.force < 0.05 * cap,
+                        "rho={rho} alpha={alpha}: {} N/m, the cap {cap}",
+                        now.force
+                    );
                     let jump = (now.force - prev.force).abs() / prev.force.min(now.force);
-                    assert!(jump < tol, "rho={rho} delta={delta} alpha={alpha}: {} -> {}", prev.force, now.force);
+                    assert!(
+                        jump < tol,
+                        "rho={rho} delta={delta} alpha={alpha}: {} -> {}",
+                        prev.force,
+                        now.force
+                    );
                     prev = now;
                 }
             }
