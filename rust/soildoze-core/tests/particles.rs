@@ -318,12 +318,16 @@ fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
          (mu {mu:.3})",
         mean / weight
     );
-    // The particles' shear strength is their contact friction, friction_scale tan(phi)
-    // (module docs of `config::particles`): a shoved heap slides on its lowest layer with
-    // it, so their reaction lies near it rather than near tan(phi) W (the pile's).
+    // Soil shoved along the ground slides on it with the soil's friction: the particles'
+    // contact with the grid is tan(phi) (soil on soil), the pairs' only friction_scale
+    // tan(phi), which sets repose (module docs of `particles`). Issue 17 asks at least 0.3
+    // tan(phi) W: measured 0.32 (0.31 to 0.34 at 0.3 to 0.8 m/s; 0.296 with the pairs'
+    // friction on the grid too). Below tan(phi) W, the pile's, because about a fifth of
+    // the heap spills over the 0.6 m blade and the solver's two passes transmit only part
+    // of the rest's resistance (0.40 tan(phi) W at 2 x 4).
     let contact = world.particles.as_ref().unwrap().materials[0].friction;
     assert!(mean >= contact * weight, "{mean} N against {weight} N of particles (contact mu {contact})");
-    assert!(mean >= 0.25 * mu * weight, "{mean} N against {weight} N of particles");
+    assert!(mean >= 0.3 * mu * weight, "{mean} N against {weight} N of particles");
 }
 
 #[test]

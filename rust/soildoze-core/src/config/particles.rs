@@ -56,11 +56,23 @@ pub struct ParticlesConfig {
     /// velocity): spawning into a crowd does not blow it apart.
     #[serde(default = "d_separation")]
     pub max_separation_speed_m_s: f64,
-    /// Contact friction is this times tan(phi) at the loose void ratio. Particles here do
-    /// not roll, so bare tan(phi) at every contact piles them far steeper than the soil's
-    /// angle of repose (48 deg for sand at 1); 0.2 puts a poured sand pile at its 33 deg.
+    /// Contact friction between particles is this times tan(phi) at the loose void ratio.
+    /// Particles here do not roll, so bare tan(phi) at every contact piles them far
+    /// steeper than the soil's angle of repose (48 deg for sand at 1); 0.2 puts a poured
+    /// sand pile at its 33 deg.
     #[serde(default = "d_friction_scale")]
     pub friction_scale: f64,
+    /// Contact friction of a particle on the grid is this times tan(phi) at the loose void
+    /// ratio. The grid is the soil's continuum: a particle sliding on it shears soil on
+    /// soil, with the soil's own friction (1), and the smooth grid has no grains for it to
+    /// interlock with, as the pairs do (which is why they need only `friction_scale`). It
+    /// is what a heap shoved along the ground resists with (the pile model's `tan(phi)`);
+    /// over the FEE wedge's top, the grid moves with the blade (module docs of
+    /// `particles`). Measured in `tests/particles.rs`: a blade skimming 5.1 kN of sand
+    /// particles feels 0.32 tan(phi) W (0.30 at 0.2), poured piles move by less than a
+    /// degree at the task's settings.
+    #[serde(default = "d_ground_friction_scale")]
+    pub ground_friction_scale: f64,
     /// Particles slower than this stay put (sleep), m/s.
     #[serde(default = "d_sleep")]
     pub sleep_speed_m_s: f64,
@@ -102,6 +114,9 @@ fn d_separation() -> f64 {
 fn d_friction_scale() -> f64 {
     0.2
 }
+fn d_ground_friction_scale() -> f64 {
+    1.0
+}
 fn d_sleep() -> f64 {
     0.02
 }
@@ -123,6 +138,7 @@ impl Default for ParticlesConfig {
             max_separation_speed_m_s: d_separation(),
             sleep_speed_m_s: d_sleep(),
             friction_scale: d_friction_scale(),
+            ground_friction_scale: d_ground_friction_scale(),
         }
     }
 }
@@ -149,6 +165,7 @@ impl Validate for ParticlesConfig {
             ("cohesion_range", self.cohesion_range),
             ("sleep_speed_m_s", self.sleep_speed_m_s),
             ("friction_scale", self.friction_scale),
+            ("ground_friction_scale", self.ground_friction_scale),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("expected a finite value >= 0, got {v}"));

@@ -108,9 +108,12 @@ impl Particles {
             let pen = r - dist;
             let mut corr = [pen * nrm[0], pen * nrm[1], pen * nrm[2]];
             if !STAB {
-                let mu = self.materials[self.material[i] as usize].friction;
+                // Soil on soil (`ground_friction`), against the grid's motion: over a wedge
+                // top the wedge's, the blade's (`riding`).
+                let mu = self.materials[self.material[i] as usize].ground_friction;
                 let q = self.prev[i];
-                let rel = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+                let g = if self.riding[i] { self.wedge_move } else { [0.0; 3] };
+                let rel = [p[0] - q[0] - g[0], p[1] - q[1] - g[1], p[2] - q[2] - g[2]];
                 let rn = rel[0] * nrm[0] + rel[1] * nrm[1] + rel[2] * nrm[2];
                 let t = [rel[0] - rn * nrm[0], rel[1] - rn * nrm[1], rel[2] - rn * nrm[2]];
                 let tl = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();

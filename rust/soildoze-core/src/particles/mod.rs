@@ -26,6 +26,25 @@
 //! (Newton's third law per step). Only the blade contacts count: the ground's friction on
 //! a shoved heap reaches the blade through the particles pressed against it.
 //!
+//! Friction (a departure from one friction per material): between particles it is
+//! `friction_scale` tan(phi) (0.2), the calibration that puts poured piles at their angle
+//! of repose, since these particles do not roll; on the grid it is `ground_friction_scale`
+//! tan(phi) (1), the soil's own: the grid is the soil's continuum, a particle sliding on it
+//! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
+//! (the pairs' geometry interlocks, so they need less). The particle-grid and
+//! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
+//! resists with; at 0.2 tan(phi) on the grid too, a blade skimming 5.1 kN of sand
+//! particles felt 0.178 W (0.296 tan(phi) W), and 0.193 W (0.32) now
+//! (`tests/particles.rs`), while poured piles at the task's settings move by less than a
+//! degree (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg). Over a slice's FEE wedge
+//! top (the length the blade asked `Q` over) the grid's soil is the wedge, which moves
+//! with the blade: the ground contacts there take friction against the blade's motion
+//! (the wedge's, taken as the blade's), so the surcharge rides on the wedge as the pile
+//! model's does; against the still grid, tan(phi) held it back and heaped it over the
+//! wedge (`Q` 1.20x the pile model's on the 0.1 m cut, blade force 1.11x; 1.04x and 1.03x
+//! riding). The solver's two passes transmit only part of a heap's resistance to the
+//! blade: at 2 substeps x 4 passes the skimming blade feels 0.24 W (0.40 tan(phi) W).
+//!
 //! Volume: every particle carries an exact solid volume and a material. Carved solids
 //! wait per slice and material until they make a full particle (`4/3 pi r^3 / packing`
 //! of bulk at the material's loose void ratio); what waits is counted in the ledger, and
@@ -64,6 +83,9 @@ pub struct ParticleMaterial {
     /// Contact friction coefficient between particles: `friction_scale` tan(phi) at the
     /// loose void ratio.
     pub friction: f64,
+    /// Contact friction coefficient against the grid: `ground_friction_scale` tan(phi) at
+    /// the loose void ratio (soil sliding on soil; module docs).
+    pub ground_friction: f64,
     /// Friction coefficient against the blade: tan(delta), the soil-tool friction the FEE
     /// uses (the scene's override or the material's).
     pub tool_friction: f64,
@@ -187,6 +209,10 @@ pub struct Particles {
     /// Ground plane under each particle for the current substep: (x, y, height, dh/dx,
     /// dh/dy) at (x, y) of the prediction, and `1 / |(-dh/dx, -dh/dy, 1)|`.
     ground: Vec<[f64; 6]>,
+    /// Per particle for the current substep: over a slice's FEE wedge top, where the grid's
+    /// soil moves with the blade, by `wedge_move` over the substep (module docs).
+    riding: Vec<bool>,
+    wedge_move: [f64; 3],
 
     /// Solids waiting to become particles, per slice and material, m^3.
     pending: Vec<f64>,
@@ -316,6 +342,7 @@ impl Particles {
                     solid,
                     void_ratio: e,
                     friction: config.friction_scale * props.friction_angle.tan(),
+                    ground_friction: config.ground_friction_scale * props.friction_angle.tan(),
                     tool_friction: m.tool_friction_angle.tan(),
                     cohesion_accel: props.cohesion * std::f64::consts::PI * r * r / mass,
                     unit_weight: m.solid_unit_weight,
@@ -336,6 +363,8 @@ impl Particles {
             next_birth: 0,
             prev: Vec::new(),
             ground: Vec::new(),
+            riding: Vec::new(),
+            wedge_move: [0.0; 3],
             slices,
             spilled: 0.0,
             list: NeighbourList::default(),
@@ -477,6 +506,7 @@ impl Particles {
         if let Some((b0, b1)) = blades {
             self.particles_near_blade(b0, b1, r);
         }
+        self.riding_on_wedges(blades, r);
         let iters = self.config.iterations;
         let stab = STABILISING_PASSES;
         // Mass times displacement of the blade's contacts, and its moment, per slice
@@ -522,6 +552,34 @@ impl Particles {
                 acc[c] += push[c] / h;
             }
             *push = [0.0; 6];
+        }
+    }
+
+    /// Which particles lie over a slice's FEE wedge top (`riding`: within the top length
+    /// the blade asked `Q` over this step, ahead of the edge and across the slice), and the
+    /// wedge's motion over the substep, taken as the blade's (`wedge_move`).
+    #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
+    fn riding_on_wedges(&mut self, blades: Option<&(BladeBox, BladeBox)>, r: f64) {
+        self.riding.clear();
+        self.riding.resize(self.pos.len(), false);
+        let Some((b0, b1)) = blades else { return };
+        if (0..self.slices).all(|k| !(self.wedge_tops.get(k) > 0.0)) {
+            return;
+        }
+        let pose = &b1.pose;
+        let (f, lat) = (pose.forward(), pose.lateral());
+        let w_s = b1.width / self.slices as f64;
+        let half = 0.5 * b1.width;
+        self.wedge_move = std::array::from_fn(|c| b1.pose.edge[c] - b0.pose.edge[c]);
+        for (i, p) in self.pos.iter().enumerate() {
+            let (dx, dy) = (p[0] - pose.edge[0], p[1] - pose.edge[1]);
+            let along = dx * f[0] + dy * f[1];
+            let across = dx * lat[0] + dy * lat[1] + half;
+            if along < -r || across < 0.0 || across >= b1.width {
+                continue;
+            }
+            let k = ((across / w_s) as usize).min(self.slices - 1);
+            self.riding[i] = along <= self.wedge_tops.get(k);
         }
     }
 
