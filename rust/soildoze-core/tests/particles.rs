@@ -5,12 +5,13 @@ mod common;
 use soildoze_core::config::ParticlesConfig;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::env::rig::{BladeRig, RigCommand};
-use soildoze_core::particles::Particles;
+use soildoze_core::particles::{BladeBox, Particles};
 use soildoze_core::rng::Rng;
 use soildoze_core::soil::state::GRAVITY;
 use soildoze_core::soil::SceneMaterial;
 use soildoze_core::terrain::grid::{Grid, Layer};
 use soildoze_core::tool::blade::BladePose;
+use soildoze_core::tool::surcharge::Surcharge;
 use soildoze_core::world::SoilWorld;
 
 /// The scene's materials (sand over loam) with their constants.
@@ -328,6 +329,45 @@ fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
     let contact = world.particles.as_ref().unwrap().materials[0].friction;
     assert!(mean >= contact * weight, "{mean} N against {weight} N of particles (contact mu {contact})");
     assert!(mean >= 0.3 * mu * weight, "{mean} N against {weight} N of particles");
+}
+
+#[test]
+fn particles_on_the_grid_slide_with_tan_phi_and_ride_the_wedge_top() {
+    // Two sand particles at rest on flat ground ahead of a blade moving at 0.5 m/s that
+    // touches neither: one over the FEE wedge's top (0.3 m ahead, the top 0.5 m long), one
+    // beyond it. The wedge's soil moves with the blade, so Coulomb's kinetic friction
+    // drags the first forward at tan(phi) g (soil on soil); the still grid holds the other.
+    let mats = materials();
+    let mut grid = flat_grid(64);
+    let mut p = Particles::new(&no_merge(), &mats, 4, Rng::new(0));
+    let (r, solid) = (p.config.radius_m, p.materials[0].solid);
+    for x in [0.3, 1.2] {
+        p.push([x, 0.0, r], [0.0; 3], 0, solid);
+    }
+    let dt = 1.0 / 60.0;
+    let pose = BladePose { edge: [0.0, 0.0, 0.0], yaw: 0.0, angle: 80f64.to_radians() };
+    let b0 = BladeBox { pose, height: 0.6, width: 2.0, thickness: 0.02 };
+    let b1 = BladeBox { pose: BladePose { edge: [0.5 * dt, 0.0, 0.0], ..pose }, ..b0 };
+    p.update_surcharge(&b0);
+    for k in 0..4 {
+        p.surcharge(k, 0.5);
+    }
+    let rep = p.step(&mut grid, Some(&b0), Some(&b1), dt);
+    assert_eq!(rep.contact_impulse, [0.0; 3], "the blade touched them");
+    let mu = p.materials[0].ground_friction;
+    assert!((mu - mats[0].tan_loose_friction).abs() < 1e-12, "{mu}");
+    // Each substep's friction adds tan(phi) g h (the substep's gravity sinks the particle
+    // g h^2 into the grid, the correction's Coulomb bound), and the linear damping takes
+    // h per 1/s of the velocity: (1 + d) d tan(phi) g h after two substeps.
+    let (h, subs) = (dt / p.config.substeps as f64, p.config.substeps);
+    assert_eq!(subs, 2);
+    let d = 1.0 - p.config.damping_per_s * h;
+    let want = mu * GRAVITY * h * d * (1.0 + d);
+    let [riding, still] = [p.vel[0], p.vel[1]];
+    eprintln!("riding the wedge top: {:.5} m/s ({want:.5} expected)", riding[0]);
+    assert!((riding[0] / want - 1.0).abs() < 1e-6, "{riding:?} m/s, {want} m/s expected");
+    assert!(riding[1].abs() < 1e-12 && riding[2].abs() < 1e-9, "{riding:?}");
+    assert_eq!(still, [0.0; 3], "the particle beyond the wedge top moved");
 }
 
 #[test]
