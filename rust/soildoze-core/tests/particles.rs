@@ -270,26 +270,34 @@ fn particle_mass(p: &Particles, i: usize) -> f64 {
     p.solid[i] * p.materials[p.material[i] as usize].unit_weight / GRAVITY
 }
 
-#[test]
-fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
-    let (mut world, mut pose) = flat_particle_world(&[("particles.merge", OverrideValue::Bool(false))]);
+/// A blade skimming flat sand (d = 0) in the particle scene with `overrides` shoves a heap
+/// of particles at 0.5 m/s; returns the mean force along travel over its last 1.5 s, the
+/// heap's weight, tan(phi) and the pairs' contact friction.
+fn skim(overrides: &[(&str, OverrideValue)]) -> (f64, f64, f64, f64) {
+    let mut ov = vec![("particles.merge", OverrideValue::Bool(false))];
+    ov.extend(overrides.iter().cloned());
+    let (mut world, mut pose) = flat_particle_world(&ov);
     let mu = world.materials[0].tan_loose_friction;
     let dt = world.scene.dt_s;
     // A heap of sand particles against the face across the blade's width, about 5.1 kN: a
-    // triangular section up to 0.55 m high at the face, its free side at 33 deg, in square layers.
+    // triangular section up to 0.55 m high at the face, its free side at 33 deg, in square
+    // layers, rows across in pairs (coarse particles fill fewer).
     let p = world.particles.as_mut().unwrap();
     let (r, solid) = (p.config.radius_m, p.materials[0].solid);
     let each = solid * p.materials[0].unit_weight;
     let want = (5100.0 / each).round() as usize;
     let (height, tan) = (0.55, 33f64.to_radians().tan());
+    let pairs = (1.9 / (4.0 * r)).round() as usize;
     'fill: for k in 0.. {
         let z = r + 2.0 * r * k as f64;
-        assert!(z < height, "the heap holds fewer than {want} particles");
+        if z >= height {
+            break;
+        }
         let reach = (height - z) / tan;
         let nx = (reach / (2.0 * r)) as usize;
-        for j in 0..19 {
+        for j in 0..pairs {
             for i in 0..nx {
-                let q = [pose.edge[0] + 1.2 * r + 2.0 * r * i as f64, -0.9 + 0.1 * j as f64, z];
+                let q = [pose.edge[0] + 1.2 * r + 2.0 * r * i as f64, -0.9 + 4.0 * r * j as f64, z];
                 for dy in [0.0, 2.0 * r] {
                     p.push([q[0], q[1] + dy, q[2]], [0.0; 3], 0, solid);
                     if p.len() == want {
@@ -300,6 +308,7 @@ fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
         }
     }
     let weight = p.len() as f64 * each;
+    assert!(weight > 4000.0, "the heap weighs {weight} N");
     // The heap settles against the still blade, then the blade shoves it at 0.5 m/s.
     for _ in 0..30 {
         world.step(pose, [0.0; 3]);
@@ -314,21 +323,44 @@ fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
         fx.push(r.wrench.force[0]);
     }
     let mean = fx[30..].iter().sum::<f64>() / (fx.len() - 30) as f64;
+    let p = world.particles.as_ref().unwrap();
     eprintln!(
-        "skimming (d = 0) at {speed} m/s with {weight:.0} N of particles: mean fx {mean:.0} N = {:.3} W \
-         (mu {mu:.3})",
-        mean / weight
+        "skimming (d = 0) at {speed} m/s with {weight:.0} N of particles (r {r} m, {} x {}): mean fx \
+         {mean:.0} N = {:.3} W = {:.3} tan(phi) W (mu {mu:.3})",
+        p.config.substeps,
+        p.config.iterations,
+        mean / weight,
+        mean / weight / mu
     );
-    // Soil shoved along the ground slides on it with the soil's friction: the particles'
-    // contact with the grid is tan(phi) (soil on soil), the pairs' only friction_scale
-    // tan(phi), which sets repose (module docs of `particles`). Issue 17 asks at least 0.3
-    // tan(phi) W: measured 0.32 (0.31 to 0.34 at 0.3 to 0.8 m/s; 0.296 with the pairs'
-    // friction on the grid too). Below tan(phi) W, the pile's, because about a fifth of
-    // the heap spills over the 0.6 m blade and the solver's two passes transmit only part
-    // of the rest's resistance (0.40 tan(phi) W at 2 x 4).
-    let contact = world.particles.as_ref().unwrap().materials[0].friction;
-    assert!(mean >= contact * weight, "{mean} N against {weight} N of particles (contact mu {contact})");
-    assert!(mean >= 0.3 * mu * weight, "{mean} N against {weight} N of particles");
+    (mean, weight, mu, p.materials[0].friction)
+}
+
+#[test]
+fn a_blade_skimming_the_ground_feels_the_particles_it_shoves() {
+    // The scene's 25 mm particles, 2 x 2, and the task's (SoilDozeParticles-v0).
+    let task = Scene::load("soildoze_particles_v0", &[]).unwrap().particles.unwrap();
+    let settings = [
+        vec![],
+        vec![
+            ("particles.radius_m", OverrideValue::Float(task.radius_m)),
+            ("particles.substeps", OverrideValue::Int(task.substeps as i64)),
+            ("particles.iterations", OverrideValue::Int(task.iterations as i64)),
+        ],
+    ];
+    for ov in settings {
+        let (mean, weight, mu, contact) = skim(&ov);
+        // Soil shoved along the ground slides on it with the soil's friction: the
+        // particles' contact with the grid is tan(phi) (soil on soil), the pairs' only
+        // friction_scale tan(phi), which sets repose (module docs of `particles`). Issue 17
+        // asks at least 0.3 tan(phi) W. Measured: 0.32 at 25 mm, 2 x 2 (0.31 to 0.34 at 0.3
+        // to 0.8 m/s, 0.305 to 0.316 over five jittered heaps; 0.296, 0.23 to 0.30 and 0.19
+        // to 0.21 with the pairs' friction on the grid too), 0.46 at the task's settings
+        // (0.29). Below tan(phi) W, the pile's: about a fifth of the heap spills over the
+        // 0.6 m blade, and the solver's passes transmit only part of the rest's resistance
+        // through a heap 20 particles deep (25 mm: 0.40 tan(phi) W at 2 x 4).
+        assert!(mean >= contact * weight, "{mean} N against {weight} N of particles (contact mu {contact})");
+        assert!(mean >= 0.3 * mu * weight, "{mean} N against {weight} N of particles");
+    }
 }
 
 #[test]

@@ -69,8 +69,8 @@ pub struct ParticlesConfig {
     /// is what a heap shoved along the ground resists with (the pile model's `tan(phi)`);
     /// over the FEE wedge's top, the grid moves with the blade (module docs of
     /// `particles`). Measured in `tests/particles.rs`: a blade skimming 5.1 kN of sand
-    /// particles feels 0.32 tan(phi) W (0.30 at 0.2), poured piles move by less than a
-    /// degree at the task's settings.
+    /// particles feels 0.32 tan(phi) W at 25 mm and 0.46 at the task's 0.07 m (0.30 and
+    /// 0.29 at 0.2); poured piles move by less than a degree at the task's settings.
     #[serde(default = "d_ground_friction_scale")]
     pub ground_friction_scale: f64,
     /// Particles slower than this stay put (sleep), m/s.

@@ -33,17 +33,17 @@
 //! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
-//! resists with; at 0.2 tan(phi) on the grid too, a blade skimming 5.1 kN of sand
-//! particles felt 0.178 W (0.296 tan(phi) W), and 0.193 W (0.32) now
-//! (`tests/particles.rs`), while poured piles at the task's settings move by less than a
+//! resists with; at 0.2 tan(phi) on the grid too, a blade skimming 5.1 kN of 25 mm sand
+//! particles (2 x 2) felt 0.296 tan(phi) W, 0.32 now; at the task's 0.07 m, 1 x 1, 0.29,
+//! 0.46 now (`tests/particles.rs`), while poured piles at the task's settings move by less than a
 //! degree (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg). Over a slice's FEE wedge
 //! top (the length the blade asked `Q` over) the grid's soil is the wedge, which moves
 //! with the blade: the ground contacts there take friction against the blade's motion
 //! (the wedge's, taken as the blade's), so the surcharge rides on the wedge as the pile
 //! model's does; against the still grid, tan(phi) held it back and heaped it over the
 //! wedge (`Q` 1.20x the pile model's on the 0.1 m cut, blade force 1.11x; 1.04x and 1.03x
-//! riding). The solver's two passes transmit only part of a heap's resistance to the
-//! blade: at 2 substeps x 4 passes the skimming blade feels 0.24 W (0.40 tan(phi) W).
+//! riding). Two passes transmit only part of the resistance of a heap 20 particles deep
+//! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.40 tan(phi) W.
 //!
 //! Volume: every particle carries an exact solid volume and a material. Carved solids
 //! wait per slice and material until they make a full particle (`4/3 pi r^3 / packing`
