@@ -33,13 +33,28 @@ Policy = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 EDGE_ABOVE_TARGET = proprio_index("edge_above_target_m")
 
 
-def load_policy(spec: str, env: gym.Env, seed: int) -> Policy:
-    """``scripted``, ``random`` or the path of an SB3 model (PPO or SAC)."""
+def edge_above_target(obs: Any) -> float:
+    """The edge's height above the target from an observation (a lane's or a site's)."""
+    if isinstance(obs, dict):
+        return float(obs["proprio"][soildoze.SITE_PROPRIO_NAMES.index("edge_above_target_m")])
+    return float(obs[EDGE_ABOVE_TARGET])
+
+
+def load_policy(spec: str, env: gym.Env | None, seed: int) -> Policy:
+    """``scripted``, ``random`` or the path of an SB3 model (PPO or SAC).
+
+    On ``SoilDozeLevel-v0`` ``scripted`` is the pass planner (``soildoze.LevelPlanner``),
+    which keeps state: ``evaluate`` calls a policy's ``reset()``, when it has one, at each
+    episode's start. Without ``env`` the policy is a lane's (SoilDoze-v0's actions).
+    """
     if spec == "scripted":
+        if env is not None and isinstance(env.unwrapped, soildoze.SoilDozeLevelEnv):
+            return soildoze.LevelPlanner()  # type: ignore[return-value]
         return soildoze.grade_controller
     if spec == "random":
         rng = np.random.default_rng(seed)
-        return lambda obs: rng.uniform(-1, 1, 2).astype(np.float32)
+        shape = env.action_space.shape if env is not None else (2,)
+        return lambda obs: rng.uniform(-1, 1, shape).astype(np.float32)
     path = Path(spec)
     if not path.exists():
         raise SystemExit(
@@ -123,12 +138,14 @@ def evaluate(
     rows = []
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
+        if hasattr(policy, "reset"):
+            policy.reset()
         error0 = info["volume_error_m3"]
         ret, stalls, frames, above = 0.0, 0, [], []
         while True:
             obs, r, term, trunc, info = env.step(policy(obs))
             ret += float(r)
-            above.append(float(obs[EDGE_ABOVE_TARGET]))
+            above.append(edge_above_target(obs))
             stalls += int(info["stalled"])
             if gif and k == 0 and len(frames) < 400:
                 frames.append(env.render())
@@ -179,7 +196,11 @@ def main(argv: list[str] | None = None) -> None:
     """Command line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("policy", help="'scripted', 'random' or a model .zip")
-    p.add_argument("--env", default="SoilDoze-v0", choices=sorted(soildoze.ENV_IDS))
+    p.add_argument(
+        "--env",
+        default="SoilDoze-v0",
+        choices=sorted([*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS]),
+    )
     p.add_argument("--episodes", type=int, default=5)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--gif", type=Path, default=None, help="write an animation of episode 1")

@@ -147,7 +147,11 @@ def make_vec(env_id: str, n_envs: int, seed: int, **env_kwargs: Any) -> VecEnv:
 def main(argv: list[str] | None = None) -> Path:
     """Trains and returns the run folder."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--env", default="SoilDoze-v0", choices=sorted(soildoze.ENV_IDS))
+    p.add_argument(
+        "--env",
+        default="SoilDoze-v0",
+        choices=sorted([*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS]),
+    )
     p.add_argument("--algo", default="ppo", choices=sorted(ALGOS))
     p.add_argument(
         "--timesteps", type=int, default=None, help="override the YAML's n_timesteps"

@@ -95,10 +95,11 @@ class SoilDozeLevelEnv(SoilDozeEnv):
     ## Rewards
     ``reward_progress`` (the reduction of the site's volume error ``sum |h - target| dA``
     as a share of the episode's initial error: leveling the site totals about 1),
-    ``reward_stall`` (-0.002 per stalled step: travel commanded, none made),
-    ``reward_effort`` (-0.0002 times the squared action), ``reward_time`` (-0.0001 per
-    step) and ``reward_fail`` (-1 on tipping over or leaving the site). Each is in
-    ``info``; they sum to the reward.
+    ``reward_stall`` (-0.0005 per stalled step: travel commanded, none made),
+    ``reward_effort`` (-2e-5 times the squared action), ``reward_time`` (-5e-5 per step:
+    0.15 over a whole episode) and ``reward_fail`` (-1 on tipping over or leaving the
+    site). Each is in ``info``; they sum to the reward. The costs are small beside the
+    progress, so that standing still (-0.15) scores below leveling.
 
     ## Episode End
     Terminated when the site is level (RMS error within ``task.site.tolerance_rms_m``,

@@ -42,7 +42,8 @@ class NativeVecEnv(VecEnv):
             native.num_envs, native.single_observation_space, native.single_action_space
         )
         self._seed = seed
-        self._actions: NDArray[np.float64] = np.zeros((native.num_envs, 2))
+        self._width = int(np.prod(native.single_action_space.shape))
+        self._actions: NDArray[np.float64] = np.zeros((native.num_envs, self._width))
         self._elapsed = np.zeros(native.num_envs, dtype=np.int64)
 
     def reset(self) -> NDArray[np.float32]:
@@ -55,7 +56,7 @@ class NativeVecEnv(VecEnv):
     def step_async(self, actions: NDArray[Any]) -> None:
         """Stores the actions, clipped to the action space as SB3's policies expect."""
         self._actions = np.clip(
-            np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2), -1, 1
+            np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self._width), -1, 1
         )
 
     def step_wait(
@@ -72,14 +73,14 @@ class NativeVecEnv(VecEnv):
         ]
         ended = np.flatnonzero(dones)
         for i in ended:
-            infos[i]["terminal_observation"] = obs[i].copy()
+            infos[i]["terminal_observation"] = _row(self.venv.observation(obs), int(i))
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             self._elapsed[i] = 0
         if len(ended):
             seeds = [self.venv.episode_seed(int(i)) for i in ended]
             batch.reset_some(ended.tolist(), seeds)
             obs = batch.observations()
-        return obs, rewards.astype(np.float32), dones, infos
+        return self.venv.observation(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         """Nothing to release (the batch frees with the env)."""
@@ -113,3 +114,10 @@ class NativeVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return list(indices)
+
+
+def _row(obs: Any, i: int) -> Any:
+    """Sub-env ``i``'s observation (a copy), of a flat batch or a site's Dict of them."""
+    if isinstance(obs, dict):
+        return {k: v[i].copy() for k, v in obs.items()}
+    return obs[i].copy()

@@ -131,7 +131,7 @@ class SoilDozeVectorEnv(VectorEnv):
             obs = self._batch.reset(seeds)
         self._elapsed[:] = 0
         self._needs_reset[:] = False
-        return self._observation(obs), self._batch.infos()
+        return self.observation(obs), self._batch.infos()
 
     def step(self, actions: NDArray[np.float32]) -> _VectorStep:
         """Steps every sub-env (or resets those whose episode ended in the last step)."""
@@ -159,10 +159,10 @@ class SoilDozeVectorEnv(VectorEnv):
         if any_ended:
             truncated[ended] = False
         self._needs_reset = terminated | truncated
-        return self._observation(obs), rewards, terminated, truncated, info
+        return self.observation(obs), rewards, terminated, truncated, info
 
-    def _observation(self, flat: NDArray[np.float32]) -> Any:
-        """The batch's observations: the core's (N, L) rows, or a site's Dict of them."""
+    def observation(self, flat: NDArray[np.float32]) -> Any:
+        """The batch's observations of the core's (N, L) rows: the rows, or a site's Dict."""
         return flat if self._parts is None else split_observation(flat, self._parts)
 
     def get_state(self, index: int) -> bytes:

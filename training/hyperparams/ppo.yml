@@ -54,3 +54,21 @@ SoilDozeParticles-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.5)"
+# The site to level: a Dict observation (MultiInputPolicy, its maps flattened), 5-minute
+# episodes of 3,000 steps, so a long horizon (gamma 0.995) and rollouts of 512 steps per
+# env; larger layers for the 368 inputs. A first setting, not tuned (README,
+# "SoilDozeLevel-v0").
+SoilDozeLevel-v0:
+  n_timesteps: 600000
+  n_envs: 8
+  policy: MultiInputPolicy
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-1.0)"

@@ -21,12 +21,14 @@ from gymnasium.utils.performance import benchmark_step
 import soildoze
 
 PEERS = ("Ant-v5", "HalfCheetah-v5")
+#: Every SoilDoze id's scene.
+SCENES = {**soildoze.ENV_IDS, **soildoze.LEVEL_ENV_IDS}
 
 
 def single_env_rates(seconds: float) -> dict[str, float | None]:
     """Steps per second of one env with random actions, per id (None: not installed)."""
     rates: dict[str, float | None] = {}
-    for env_id in (*soildoze.ENV_IDS, *PEERS):
+    for env_id in (*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS, *PEERS):
         try:
             env = gym.make(env_id)
         except (ImportError, gym.error.DependencyNotInstalled):
@@ -40,12 +42,11 @@ def single_env_rates(seconds: float) -> dict[str, float | None]:
 
 def vector_rate(env_id: str, num_envs: int, threads: int, seconds: float) -> float:
     """Env steps per second of the native vector env (random actions)."""
-    venv = soildoze.SoilDozeVectorEnv(
-        soildoze.ENV_IDS[env_id], num_envs=num_envs, num_threads=threads
-    )
+    venv = soildoze.SoilDozeVectorEnv(SCENES[env_id], num_envs=num_envs, num_threads=threads)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (64, num_envs, 2)).astype(np.float32)
+    shape = (64, num_envs, *venv.single_action_space.shape)  # type: ignore[misc]
+    actions = rng.uniform(-1, 1, shape).astype(np.float32)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         venv.step(actions[steps % 64])
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     print()
     print(f"| vector env ({args.envs} sub-envs) | 1 thread | 2 threads | speed-up |")
     print("|---|---|---|---|")
-    for env_id in soildoze.ENV_IDS:
+    for env_id in SCENES:
         one = vector_rate(env_id, args.envs, 1, args.seconds)
         two = vector_rate(env_id, args.envs, 2, args.seconds)
         print(f"| {env_id} | {one:,.0f} | {two:,.0f} | {two / one:.2f}x |")

@@ -54,25 +54,20 @@ pub const PROPRIO_NAMES: [&str; PROPRIO_LEN] = [
 /// place on the site and its belt commands.
 pub const SITE_PROPRIO_LEN: usize = PROPRIO_LEN + 6;
 
-/// A site task's proprioception, in order (the lane's, then six more).
-pub const SITE_PROPRIO_NAMES: [&str; SITE_PROPRIO_LEN] = [
-    "edge_above_ground_m",
-    "edge_above_target_m",
-    "pitch_rad",
-    "lift_rate_m_s",
-    "pitch_rate_rad_s",
-    "speed_ratio",
-    "resistance_ratio",
-    "force_x_ratio",
-    "force_z_ratio",
-    "track_slip",
-    "heading_cos",
-    "heading_sin",
-    "site_x",
-    "site_y",
-    "belt_left",
-    "belt_right",
-];
+/// A site task's proprioception, in order: the lane's, then these.
+const SITE_PROPRIO_MORE: [&str; SITE_PROPRIO_LEN - PROPRIO_LEN] =
+    ["heading_cos", "heading_sin", "site_x", "site_y", "belt_left", "belt_right"];
+
+/// A site task's proprioception, in order (the lane's [`PROPRIO_NAMES`], then six more).
+pub const SITE_PROPRIO_NAMES: [&str; SITE_PROPRIO_LEN] = {
+    let mut out = [""; SITE_PROPRIO_LEN];
+    let mut i = 0;
+    while i < SITE_PROPRIO_LEN {
+        out[i] = if i < PROPRIO_LEN { PROPRIO_NAMES[i] } else { SITE_PROPRIO_MORE[i - PROPRIO_LEN] };
+        i += 1;
+    }
+    out
+};
 
 /// Elevations in the observation are clipped to +- this, m.
 pub const MAP_CLIP_M: f64 = 2.0;
