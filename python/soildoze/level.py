@@ -64,7 +64,8 @@ class SoilDozeLevelEnv(SoilDozeEnv):
     along x of up to 1 %. The agent drives the belts (forward, reverse, skid steer) and
     lifts and pitches the blade: where to push, how deep to cut, when to back up and where
     to turn. A blade advancing with its edge above the ground spreads the soil it carries
-    to the edge's height (``pile.spread_under_edge``). Soil pushed off the grid is spilled
+    to the edge's height (``pile.spread_under_edge``), and loose soil runs to its angle of
+    repose (erosion, as the piles stand). Soil pushed off the grid is spilled
     (``spilled_solid_volume_m3``; the ledger's sum stays constant).
 
     ## Action Space
@@ -199,7 +200,7 @@ class LevelPlanner:
         self,
         site_x_m: tuple[float, float] = (0.0, 12.0),
         site_y_m: tuple[float, float] = (-4.0, 4.0),
-        bite_m: float = 0.35,
+        bite_m: float = 0.7,
         run_up_m: float = 2.5,
         run_out_m: float = 1.5,
         spent_ratio: float = 0.02,

@@ -99,9 +99,10 @@ def test_backing_off_the_site_fails_the_episode() -> None:
 def test_the_planner_spreads_the_piles_inside_the_site_and_the_ledger_holds(seed: int) -> None:
     """A whole episode of the scripted planner: it stays on the site and cuts the error.
 
-    On these held-out sites it ends at 0.53 and 0.39 of the initial RMS error (README,
-    "SoilDozeLevel-v0"); under 0.65 leaves room for the machine's noise-free changes, not
-    for a planner that no longer spreads.
+    On these held-out sites it ends at 0.31 and 0.43 of the initial RMS error (README,
+    "SoilDozeLevel-v0"); under 0.55 leaves room for changes of the physics, not for a
+    planner that no longer spreads (without erosion, so with towers of pushed soil, it
+    ended at 0.53 and 0.39 and at 0.67 over 20 sites).
     """
     env = gym.make("SoilDozeLevel-v0")
     obs, info = env.reset(seed=seed)
@@ -116,6 +117,6 @@ def test_the_planner_spreads_the_piles_inside_the_site_and_the_ledger_holds(seed
             break
     assert not info["out_of_bounds"], "the planner left the site"
     assert {"approach", "turn", "push"} <= phases
-    assert info["rms_error_m"] < 0.65 * rms0, f"RMS {rms0:.3f} -> {info['rms_error_m']:.3f} m"
+    assert info["rms_error_m"] < 0.55 * rms0, f"RMS {rms0:.3f} -> {info['rms_error_m']:.3f} m"
     now = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     assert now == pytest.approx(total, rel=1e-9)

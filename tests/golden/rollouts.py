@@ -27,6 +27,7 @@ ENV_CASES = [
     ("SoilDozeBlade-v0", "SoilDozeBlade-v0", 7, 120),
     ("SoilDozeParticles-v0", "SoilDozeParticles-v0", 7, 150),
     ("SoilDoze-v0 erosion+compaction clay", "SoilDoze-v0", 3, 60),
+    ("SoilDozeLevel-v0", "SoilDozeLevel-v0", 7, 120),
 ]
 #: Extra keyword arguments per case name.
 ENV_KWARGS: dict[str, dict[str, Any]] = {
@@ -56,6 +57,12 @@ def _feed(h: Any, value: Any) -> None:
         h.update(np.ascontiguousarray(np.asarray(value)).tobytes())
 
 
+def _feed_obs(h: Any, obs: Any) -> None:
+    # A site's Dict observation: every part, in order; a lane's flat vector as it is.
+    for part in obs.values() if isinstance(obs, dict) else [obs]:
+        h.update(np.ascontiguousarray(part).tobytes())
+
+
 def env_rollout(env_id: str, seed: int, steps: int, keys: list[str] | None, **kwargs: Any) -> dict:
     """Hashes a rollout of pseudo-random actions drawn from ``seed``."""
     import gymnasium as gym
@@ -66,12 +73,12 @@ def env_rollout(env_id: str, seed: int, steps: int, keys: list[str] | None, **kw
     obs, info = env.reset(seed=seed)
     keys = sorted(info) if keys is None else keys
     h = hashlib.sha256()
-    h.update(obs.tobytes())
+    _feed_obs(h, obs)
     rng = np.random.default_rng(seed)
     for _ in range(steps):
-        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
         obs, reward, terminated, truncated, info = env.step(action)
-        h.update(obs.tobytes())
+        _feed_obs(h, obs)
         _feed(h, reward)
         _feed(h, terminated)
         for k in keys:
