@@ -8,7 +8,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import gymnasium as gym
 import matplotlib
+
+import soildoze  # noqa: F401 (registers the ids)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -40,13 +43,10 @@ def main(argv: list[str] | None = None) -> None:
         lw=2,
         label=f"PPO, mean of {len(curves)} seeds",
     )
+    env = gym.make(args.env)  # the baselines' policies are of its spaces
     for name, color in (("scripted", "tab:green"), ("random", "tab:red")):
-        ret = np.mean(
-            [
-                r["return"]
-                for r in evaluate(load_policy(name, None, 0), args.env, args.episodes, args.seed)
-            ]
-        )
+        policy = load_policy(name, env, 0)
+        ret = np.mean([r["return"] for r in evaluate(policy, args.env, args.episodes, args.seed)])
         ax.axhline(ret, color=color, ls="--", label=f"{name} ({ret:.2f})")
         if name == "scripted":
             # The bar the learned policy is held to (README, "Training").

@@ -268,8 +268,8 @@ class SoilDozeEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         Holds the scene's identity (name, soil, overrides, a digest of the resolved
         scene), the terrain seed of the last reset, the actions since then and the env's
-        random stream for later resets; 16 bytes per step plus a small header
-        (``soildoze.state``).
+        random stream for later resets; 8 bytes per action value a step (16 on a lane, 32
+        on a site) plus a small header (``soildoze.state``).
 
         Returns:
             The state. The ``TimeLimit`` wrapper of ``gym.make`` counts its own steps:

@@ -161,20 +161,18 @@ class LevelPlanner:
 
     It levels the site pile by pile, in short passes, as an operator spreads dumped piles.
     Each pass picks the block of the observation's coarse site map with the most soil above
-    the target, and pushes through it along x towards the side of its row that lacks more
-    soil: it drives (backing up when the start lies behind) to a point
-    ``run_up_m`` short of the block on its centreline with the blade raised, turns square
-    to the push direction, then pushes with the edge taking a bite of at most ``bite_m``
-    below the highest ground ahead and never below the target grade, steering onto the
-    centreline. A pile is shaved in layers over several passes, and the blade spreads what
-    it carries over the low ground beyond to the target. The pass ends once the blade has
-    passed the block by ``run_out_m`` and no longer carries soil (the soil's force along
-    travel under ``spent_ratio`` of the pull), or at the site's edge ahead. Its starts lie
-    inside the site (``run_up_m`` shortened near an edge), so turning there keeps the
-    machine on the grid. SoilDoze-v0's stall
-    guard lifts the edge when the soil resists more than the tracks can push, and a pass
-    (or a drive to its start) that makes no headway for ``stuck_steps`` is given up: the
-    machine backs straight out as long, then plans again. It reads only
+    the target and pushes through it along x, towards the side of its row that lacks more
+    soil. It drives (backing up when the start lies behind) to a point ``run_up_m`` short
+    of the block on its centreline with the blade raised, turns square to the push, then
+    pushes with the edge at most ``bite_m`` below the highest ground just ahead and never
+    below the target grade, steering onto the centreline; the blade spreads what it
+    carries over the low ground beyond. The pass ends once the blade is ``run_out_m`` past
+    the block and carries nothing (the soil's force along travel under ``spent_ratio`` of
+    the pull), or at the site's edge ahead. Starts lie inside the site (``run_up_m`` is
+    shortened near an edge), so turning there keeps the machine on the grid.
+    SoilDoze-v0's stall guard lifts the edge when the soil resists more than the tracks can
+    push, and a pass (or a drive to its start) that makes no headway for ``stuck_steps``
+    is given up: the machine backs straight out as long, then plans again. It reads only
     the observation (the edge's place and heading on the site, the maps, its height over
     the target, the forces): one planner per env, reset with it.
 
@@ -188,8 +186,8 @@ class LevelPlanner:
             carries nothing.
         look_rows: rows of the ego map ahead of the edge (0.25 m each) whose highest
             ground the bite is taken below.
-        stuck_steps: push steps in a row with no travel (under a tenth of the push speed)
-            after which the pass is given up, and the machine backs out.
+        stuck_steps: steps in a row with no travel (under a tenth of the commanded speed)
+            after which a push or a drive is given up, and the machine backs out.
         push_speed: belt command while pushing (1 is 1 m/s).
         travel_speed: belt command while driving to a push's start.
         ego_shape: the observation's ego map's shape (the env's ``map_shapes``).
@@ -224,7 +222,7 @@ class LevelPlanner:
     def reset(self) -> None:
         """Forgets the pass under way (call at each episode's reset)."""
         self.phase = "plan"
-        self.stuck = 0  # push steps in a row without travel
+        self.stuck = 0  # steps in a row without travel (or of backing out)
         self.block = (0.0, 0.0)  # the pass's block centre, world (x, y), m
         self.direction = 1.0  # +1 pushes along +x, -1 along -x
 
