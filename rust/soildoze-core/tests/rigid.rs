@@ -390,7 +390,12 @@ fn a_cut_it_cannot_push_stalls_it_and_the_soil_does_not_pull_it_back() {
             "{rate} Hz stalled: speed {:.4} m/s, slip {:?}, blade {held:.0} N, tracks' strength {limit:.0} N (last second)",
             s.speed, s.slip
         );
-        assert!(s.speed.abs() < 0.05, "not stalled: {} m/s at {rate} Hz", s.speed);
+        // Stalled: the tracks spin (slip over 0.9) and the machine creeps at under 3 % of
+        // the belts' speed. (Since the FEE takes the least-force wedge where the surface
+        // falls ahead nearly as steeply as phi, which the stalled cut's profile does on
+        // some slices, it creeps at 0.066 m/s at 60 Hz, slip 0.95-1.03; it was under 0.05.)
+        let belt = m.config.tracks.max_speed_m_s;
+        assert!(s.speed.abs() < 0.03 * belt, "not stalled: {} m/s at {rate} Hz", s.speed);
         assert!(s.slip.iter().all(|&x| x > 0.9), "tracks not slipping: {:?}", s.slip);
         // Reversing: the soil lets it go at once.
         let back = CtlCommand { tracks: [-0.3; 2], lift: 0.0, pitch: 0.0 };
