@@ -18,15 +18,20 @@ use soildoze_core::vehicle::{CtlCommand, MachineWorld};
 /// its stress floor (`e_N = 1.20 + 0.16 ln 10`): normally consolidated loose clay, which
 /// any load past the floor compacts. The preset's own loose clay (`e_N = 1.76`) is
 /// preconsolidated to 68 kPa of mean stress and takes more than the blade or the tracks
-/// give. Returns the file's path.
+/// give. Returns the file's path. Written once per process: the tests run in parallel
+/// threads, and one rewriting the file while another read it gave a truncated file.
 fn loose_clay_file() -> String {
-    let text = soildoze_core::assets::get("soils/clay.toml").unwrap();
-    let e_n = 1.20 + 0.16 * 10f64.ln();
-    let text =
-        text.replace("virgin_compression_intercept = 1.76", &format!("virgin_compression_intercept = {e_n}"));
-    let path = std::env::temp_dir().join(format!("soildoze_loose_clay_{}.toml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
+    static PATH: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    PATH.get_or_init(|| {
+        let text = soildoze_core::assets::get("soils/clay.toml").unwrap();
+        let e_n = 1.20 + 0.16 * 10f64.ln();
+        let text = text
+            .replace("virgin_compression_intercept = 1.76", &format!("virgin_compression_intercept = {e_n}"));
+        let path = std::env::temp_dir().join(format!("soildoze_loose_clay_{}.toml", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        path.to_string_lossy().into_owned()
+    })
+    .clone()
 }
 
 fn clay() -> (Vec<SoilMaterial>, Vec<CompactionModel>) {
