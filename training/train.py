@@ -119,7 +119,11 @@ class SaveNormalizer(BaseCallback):
 
 
 def next_run_dir(log_dir: Path, algo: str, env_id: str) -> Path:
-    """``log_dir/<algo>_<env>_<n>``, n one more than the highest there."""
+    """``log_dir/<algo>_<env>_<n>``, n one more than the highest there.
+
+    Runs started together may pick the same n: the folder is claimed by creating it, and
+    one that another run created first moves this one on to the next n.
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     prefix = f"{algo}_{env_id}_"
     taken = [
@@ -127,9 +131,14 @@ def next_run_dir(log_dir: Path, algo: str, env_id: str) -> Path:
         for p in log_dir.glob(prefix + "*")
         if p.name[len(prefix) :].isdigit()
     ]
-    run = log_dir / f"{prefix}{max(taken, default=0) + 1}"
-    run.mkdir()
-    return run
+    n = max(taken, default=0) + 1
+    while True:
+        run = log_dir / f"{prefix}{n}"
+        try:
+            run.mkdir()
+            return run
+        except FileExistsError:
+            n += 1
 
 
 def make_vec(env_id: str, n_envs: int, seed: int, **env_kwargs: Any) -> VecEnv:

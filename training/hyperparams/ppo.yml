@@ -38,18 +38,18 @@ SoilDozeBlade-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
-# The loader with particles: SoilDoze-v0's settings, fewer envs, train.py's former
-# default budget (untuned).
+# The loader with particles: SoilDoze-v0's settings (the particles' task is the same
+# lane), a third of its budget (README, "Training").
 SoilDozeParticles-v0:
-  n_timesteps: 200000
-  n_envs: 2
+  n_timesteps: 400000
+  n_envs: 8
   policy: MlpPolicy
   normalize: "dict(norm_obs=False, norm_reward=True)"
   n_steps: 256
-  batch_size: 128
+  batch_size: 256
   n_epochs: 10
-  learning_rate: 3.0e-4
-  gamma: 0.995
+  learning_rate: lin_3.0e-4
+  gamma: 0.97
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
