@@ -140,7 +140,7 @@ def evaluate(
         obs, info = env.reset(seed=seed + k)
         if hasattr(policy, "reset"):
             policy.reset()
-        error0 = info["volume_error_m3"]
+        error0, rms0 = info["volume_error_m3"], info["rms_error_m"]
         ret, stalls, frames, above = 0.0, 0, [], []
         while True:
             obs, r, term, trunc, info = env.step(policy(obs))
@@ -156,6 +156,7 @@ def evaluate(
                 "seed": seed + k,
                 "return": ret,
                 "rms_error_m": info["rms_error_m"],
+                "rms_ratio": info["rms_error_m"] / rms0,
                 "moved_m3": error0 - info["volume_error_m3"],
                 "stalled_steps": stalls,
                 # Where the policy holds the edge: above the target leaves soil uncut,
@@ -189,6 +190,12 @@ def print_table(name: str, rows: list[dict[str, float]]) -> None:
     print(
         f"| mean | {mean['return']:.3f} | {mean['rms_error_m']:.4f} | {mean['moved_m3']:.3f} "
         f"| {mean['stalled_steps']:.1f} | {mean['edge_above_m']:.4f} | {mean['edge_off_m']:.4f} |"
+    )
+    ratios = [r["rms_ratio"] for r in rows]
+    third = sum(q < 1 / 3 for q in ratios)
+    print(
+        f"final over initial RMS error: mean {mean['rms_ratio']:.2f} ({min(ratios):.2f}-"
+        f"{max(ratios):.2f}), under a third on {third} of {len(rows)}"
     )
 
 

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from soildoze import state as _state
 from soildoze._actions import one_thread, real_actions
-from soildoze._core import InvalidArgument, Sim, SimBatch
+from soildoze._core import InvalidArgument, SimBatch
 from soildoze.env import SoilDozeEnv
 from soildoze.level import SoilDozeLevelEnv, split_observation
 
@@ -78,7 +78,9 @@ class SoilDozeVectorEnv(VectorEnv):
         }
         self._batch = SimBatch(scene, num_envs, threads, soil, 0, **overrides)
         self.num_envs = num_envs
-        single = _single_env(scene, soil, overrides)
+        # A single env of the scene for its spaces: the site's env for a site's scene.
+        site = self._batch.action_len == len(SoilDozeLevelEnv._ACTION_NAMES)
+        single = (SoilDozeLevelEnv if site else SoilDozeEnv)(scene, soil=soil, **overrides)
         self.single_observation_space = single.observation_space
         self.single_action_space = single.action_space
         # A site's Dict observation: the parts of the core's flat rows.
@@ -223,12 +225,6 @@ class SoilDozeVectorEnv(VectorEnv):
         self._batch = SimBatch(kw.pop("scene"), n, threads, kw.pop("soil"), 0, **kw)
         for i, saved in enumerate(states):
             self.set_state(i, saved)
-
-
-def _single_env(scene: str, soil: str | None, overrides: dict[str, Any]) -> SoilDozeEnv:
-    """A single env of ``scene`` (the site env for a scene with a site), for its spaces."""
-    site = Sim(scene, soil, 0, **overrides).action_len == len(SoilDozeLevelEnv._ACTION_NAMES)
-    return (SoilDozeLevelEnv if site else SoilDozeEnv)(scene, soil=soil, **overrides)
 
 
 def _registered_steps(scene: str) -> int:

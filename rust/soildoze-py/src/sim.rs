@@ -693,6 +693,12 @@ impl PySimBatch {
         rows_f32(py, n, len, obs)
     }
 
+    /// Values in an action: 2 on a lane, 4 on a site (as `Sim.action_len`).
+    #[getter]
+    fn action_len(&self) -> usize {
+        self.batch.tasks[0].action_len()
+    }
+
     /// Episodes in the batch.
     #[getter]
     fn num_envs(&self) -> usize {
