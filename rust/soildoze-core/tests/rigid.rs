@@ -501,7 +501,6 @@ fn mound_scene(rate: f64) -> Scene {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: at 240 Hz with the blade raised the chassis leaves a mound at 1.7 m/s vertically (cause not established; issue 19)"]
 fn full_speed_into_mounds_with_the_blade_low_and_raised_at_20_to_240_hz() {
     for rate in [20.0, 30.0, 60.0, 240.0] {
         for lift in [0.0, 0.3] {
@@ -593,14 +592,23 @@ fn very_soft_soil_sinks_it_deep_and_slows_it() {
 
 #[test]
 fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
+    // Pulls in tenths of the tracks' Mohr-Coulomb strength `A c + W tan(phi)` up to 1.2 of it:
+    // the tracks hold with growing slip below it and spin above it.
     let dt = 1.0 / 60.0;
     for soil in ["sand", "loam", "clay"] {
         let mut last_slip = -1.0;
         let mut curve = Vec::new();
-        for k in 0..=9 {
-            let pull = 5000.0 * k as f64;
-            let mut w = SoilWorld::new(&level_scene(soil, dt).unwrap(), 0, None).unwrap();
-            let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 4.0, 0.0, 0.0, dt);
+        let w0 = SoilWorld::new(&level_scene(soil, dt).unwrap(), 0, None).unwrap();
+        let (mat, props) = w0.soil_at(4.0, 0.0).unwrap();
+        let shear_k = w0.materials[mat].material.terramechanics.shear_modulus_k_m;
+        let cfg = CtlConfig::load("ctl").unwrap();
+        let area = 2.0 * cfg.tracks.width_m * cfg.tracks.contact_length_m;
+        let weight = (cfg.chassis.mass_kg + cfg.arm.mass_kg + cfg.blade.mass_kg) * GRAVITY;
+        let strength = area * props.cohesion + weight * props.friction_angle.tan();
+        for k in 0..=12 {
+            let pull = 0.1 * strength * k as f64;
+            let mut w = w0.clone();
+            let mut m = RigidCtl::new(cfg.clone(), &w, 4.0, 0.0, 0.0, dt);
             m.set_arms(&w, 0.5, 0.0);
             let cmd = CtlCommand { tracks: [0.3; 2], lift: 0.0, pitch: 0.0 };
             let (mut slip, mut speed) = (0.0, 0.0);
@@ -617,12 +625,21 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
             curve.push((pull, slip, speed));
         }
         println!(
-            "{soil}: {:?}",
-            curve.iter().map(|c| format!("{:.0} kN {:.3}", c.0 / 1e3, c.1)).collect::<Vec<_>>()
+            "{soil} (strength {:.1} kN): {:?}",
+            strength / 1e3,
+            curve.iter().map(|c| format!("{:.1} kN {:.3}", c.0 / 1e3, c.1)).collect::<Vec<_>>()
         );
-        let (_, slip, speed) = *curve.last().unwrap();
-        assert!(slip > 0.95 && speed.abs() < 0.02, "{soil}: at 45 kN slip {slip}, speed {speed}");
-        assert!(curve[1].1 < 0.05, "{soil}: 5 kN already slips {}", curve[1].1);
+        assert!(curve[1].1 < 0.05, "{soil}: a tenth of the strength already slips {}", curve[1].1);
+        // Below it the slip is Janosi-Hanamoto's: the pull is S j(s) (within 0.05 S; at a
+        // tenth of S the slip is a few thousandths, where the measure is coarsest).
+        let l = cfg.tracks.contact_length_m;
+        for &(pull, slip, _) in &curve[1..10] {
+            let j = janosi_hanamoto(slip, l, shear_k);
+            assert!((j - pull / strength).abs() < 0.05, "{soil}: slip {slip} at {pull} N: j {j}");
+        }
+        for &(pull, slip, speed) in &curve[11..] {
+            assert!(slip > 0.95 && speed.abs() < 0.02, "{soil}: at {pull} N slip {slip}, speed {speed}");
+        }
     }
 }
 
@@ -677,10 +694,11 @@ fn off_a_step_and_over_a_crest_the_pitch_oscillation_decays() {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: on stiff clay it neither tips nor slides by 65 deg on the tilt table (the roll stays under 10 deg off the slope; cause not established; issue 19)"]
 fn on_a_cohesive_soil_a_slowly_raised_cross_slope_tips_it_within_10_percent_of_the_static_limit() {
-    // Stiff clay holds it (cohesion 60 kPa over the tracks' area), so it tips first: the
-    // static limit atan(gauge / 2 / h) from its centre of mass and gauge.
+    // Firm clay holds it (cohesion 30 kPa at its void ratio over the tracks' area), so it
+    // tips first: the static limit atan(gauge / 2 / h) from its centre of mass and gauge.
+    // (While the rollers' strength followed their own contact impulses, only the few the
+    // solver loaded held any cohesion, and it slid away at 35 deg.)
     let dt = 1.0 / 60.0;
     let mut w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
     let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);

@@ -70,6 +70,14 @@ const SLIP_SPEED_FLOOR: f64 = 0.05;
 /// Time over which a roller's sinkage follows its load, s (as the quasi-static machine).
 const SINKAGE_LAG_S: f64 = 0.2;
 
+/// Projected Gauss-Seidel iterations per substep (rapier's default is 1). One leaves the
+/// sixteen rollers' traction motors and the blade's or drawbar's hold unconverged, and the
+/// positions integrated in the biased pass drift from the velocities reported after it: a
+/// machine held by a drawbar pull of 1.1 times its tracks' strength, its belts spinning, crept
+/// on at 0.065 m/s while its velocity read 0.02. Two iterations bring that to 0.004 m/s (four
+/// to 0.002) for 6-10 % more time per step (`cargo bench -p soildoze-core --bench ctl_step`).
+const PGS_ITERATIONS: usize = 2;
+
 /// Damping of the blade's holding motor (acceleration-based, per second): large enough to
 /// make it a hard velocity constraint within its force bound.
 const HOLD_DAMPING: f64 = 1.0e6;
@@ -128,8 +136,12 @@ struct Roller {
     collider: ColliderHandle,
     pad: ColliderHandle,
     joint: ImpulseJointHandle,
-    /// Normal load in the last step, N.
+    /// Normal load in the last step, N (its contact's impulse).
     load: f64,
+    /// Its share of the last step's total load and moments ([`linear_share`]), N: what
+    /// its strength and compaction take, since rigid contacts share a load among the
+    /// rollers in no determinate way.
+    share: f64,
     /// Where its contact was at the end of the last step, world (x, y), m.
     last_xy: [f64; 2],
     /// The load its sinkage follows, N.
@@ -215,8 +227,12 @@ impl RigidCtl {
     /// heading `yaw`, arms lowered, blade at zero pitch, stepping `dt` s.
     pub fn new(config: CtlConfig, soil: &SoilWorld, x: f64, y: f64, yaw: f64, dt: f64) -> Self {
         // The pads move every step: nothing to recycle.
-        let params =
-            IntegrationParameters { dt, contact_recycling: false, ..IntegrationParameters::default() };
+        let params = IntegrationParameters {
+            dt,
+            contact_recycling: false,
+            num_internal_pgs_iterations: PGS_ITERATIONS,
+            ..IntegrationParameters::default()
+        };
         let mut phys = Physics {
             params,
             pipeline: PhysicsPipeline::new(),
@@ -283,6 +299,7 @@ impl RigidCtl {
                     pad,
                     joint,
                     load: share,
+                    share,
                     last_xy: [0.0; 2],
                     settled: share,
                     sinkage: 0.0,
@@ -560,10 +577,12 @@ impl RigidCtl {
                     soil.materials[m].material.terramechanics.shear_modulus_k_m,
                 )
             });
-            // Mohr-Coulomb strength on the last step's load: the damper's bound.
-            let s_max = area * c + r.load.max(0.0) * tan;
+            // Mohr-Coulomb strength on the last step's load share: the damper's bound. (On
+            // its own contact's load, the cohesion held only under the rollers the solver
+            // happened to load: parked across stiff clay it slid at 35 deg, not tipped.)
+            let s_max = area * c + r.share * tan;
             // A roller off the ground holds nothing, its cohesion included.
-            let s_max = if r.load > 0.0 { s_max } else { 0.0 };
+            let s_max = if r.share > 0.0 { s_max } else { 0.0 };
             strength[r.track] += s_max;
             shear_k[r.track] += kk / t.points as f64;
             let track = r.track;
@@ -637,6 +656,7 @@ impl RigidCtl {
         let shared = linear_share(&self.rollers, &raw);
         for (k, r) in self.rollers.iter_mut().enumerate() {
             r.load = raw[k];
+            r.share = shared[k];
             r.settled += settle * (shared[k] - r.settled);
         }
         // Plastic sinkage: a roller sinks at once to its load's Bekker depth but comes up
@@ -656,7 +676,7 @@ impl RigidCtl {
         if soil.has_compaction() {
             for r in &self.rollers {
                 let p = origin + axes * r.contact;
-                soil.load_cell(p.x, p.y, r.load / area, t.width_m);
+                soil.load_cell(p.x, p.y, r.share / area, t.width_m);
             }
         }
         let mut slip = [0.0; 2];
