@@ -534,7 +534,6 @@ fn full_speed_into_mounds_with_the_blade_low_and_raised_at_20_to_240_hz() {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: the stopped belts hold as a damper (the slip law at the 0.05 m/s floor), so a machine parked on 30 deg sand creeps 54 mm in 100 s (issue 19: the shear displacement as a spring)"]
 fn parked_on_a_30_degree_slope_it_does_not_creep_over_120_s() {
     let dt = 1.0 / 60.0;
     let (mut w, mut m) = on_sand(dt, 30f64.to_radians().tan(), 0.0);
@@ -553,7 +552,10 @@ fn parked_on_a_30_degree_slope_it_does_not_creep_over_120_s() {
     let x = m.state.position[0];
     println!("30 deg parked: slid {:.4} m in the first 20 s, {:.6} m in the next 100 s", x20 - x0, x - x20);
     assert!(e_max - e0 < 1.0, "gained {} J parked", e_max - e0);
-    // The soil's shear under the stopped belts takes the load within a few K (25 mm).
+    // The soil's shear under the stopped belts takes the load within a few K (25 mm): at
+    // W sin(a) = 0.77 of the tracks' strength, Janosi-Hanamoto in displacement gives
+    // j = -K ln(1 - 0.77) = 37 mm. (As the slip law's damper they crept 54 mm in 100 s, and
+    // placed along the slope's normal the machine started 5 mm into its pads and rose 157 J.)
     assert!((x20 - x0).abs() < 0.1, "slid {} m in 20 s", x20 - x0);
     assert!((x - x20).abs() < 0.002, "crept {} m over the next 100 s", x - x20);
     assert!(!m.tipped());

@@ -24,7 +24,10 @@
 //!   track and zero across it, its force bound the roller's Mohr-Coulomb strength
 //!   `A c + N tan(phi)` (on the last step's load), and its damping the Janosi-Hanamoto
 //!   secant `S j(s) / (s v)` at the last step's slip, so the steady traction at slip `s` is
-//!   `S j(s)` and the solve stays implicit at any step. Side-slip, skid steering, slope
+//!   `S j(s)` and the solve stays implicit at any step. A stopped belt lays no new track, so
+//!   its rollers also hold as springs on the soil's shear displacement since they gripped
+//!   (Janosi-Hanamoto in displacement, `S (1 - exp(-j / K))`, the secant as the stiffness):
+//!   parked on a slope the machine settles within a few `K` and stays. Side-slip, skid steering, slope
 //!   holding and tipping come out of the solver. (Contact friction with the belt's speed as
 //!   the contacts' tangent velocity cannot carry the slip law: rapier's friction is a hard
 //!   velocity constraint with a bound, so the slip would enter only as a bound or a target
@@ -62,6 +65,11 @@ const ROLLER_RADIUS_M: f64 = 0.08;
 /// A ground pad's half extents (along, across, depth), m: wide enough that a roller stays
 /// over its pad for a step at the top speed and the longest step.
 const PAD_HALF_M: [f64; 3] = [0.5, 0.5, 0.25];
+
+/// A stopped track's grip slides along once the soil under it has sheared this many
+/// `K` (Janosi-Hanamoto's shear deformation modulus): `1 - exp(-5)`, over 99 % of its
+/// strength, is failure.
+const GRIP_SHEAR_K: f64 = 5.0;
 
 /// Below this speed a track's slip is measured against it, m/s (as the quasi-static
 /// machine): a stopped belt holds like a stiff damper.
@@ -144,6 +152,9 @@ struct Roller {
     share: f64,
     /// Where its contact was at the end of the last step, world (x, y), m.
     last_xy: [f64; 2],
+    /// Where the ground gripped it while its belt stands still, world, m: the soil's shear
+    /// displacement under a stopped track is its contact's distance from here.
+    grip: Option<DVec3>,
     /// The load its sinkage follows, N.
     settled: f64,
     sinkage: f64,
@@ -301,6 +312,7 @@ impl RigidCtl {
                     load: share,
                     share,
                     last_xy: [0.0; 2],
+                    grip: None,
                     settled: share,
                     sinkage: 0.0,
                 });
@@ -333,11 +345,13 @@ impl RigidCtl {
             let p = origin + rot * m.rollers[k].contact;
             m.rollers[k].last_xy = [p.x, p.y];
         }
-        // Down by the sinkage under the static load, so that it starts resting.
+        // Down by the sinkage under the static load, so that it starts resting: vertically,
+        // as the pads are lowered (along a slope's normal it started a few mm into them, and
+        // rose as they pushed it out).
         let sink = m.rollers.iter().map(|r| r.sinkage).sum::<f64>() / m.rollers.len() as f64;
         let b = &mut m.phys.bodies[chassis];
         let mut pose = *b.position();
-        pose.translation -= n * sink;
+        pose.translation.z -= sink;
         b.set_position(pose, true);
         m.state = m.sense([0.0; 2], [0.0; 2], 0.0, [0.0; 3]);
         m
@@ -597,12 +611,35 @@ impl RigidCtl {
             };
             let damping = s_max * secant / scale;
             let frame = Pose::from_parts(ground, rot);
-            let joint = r.joint;
+            // A stopped belt lays no new track: the soil under it shears by the distance its
+            // contact has moved since it gripped, and holds as Janosi-Hanamoto in that
+            // displacement, `S (1 - exp(-j / K))` (a spring, the secant at j as its
+            // stiffness), not as the slip law's damper, under which a parked machine crept.
+            // Sheared past `GRIP_SHEAR_K` K the soil has failed and the grip slides along.
+            let (anchor, stiffness) = if belts[track] == 0.0 && s_max > 0.0 {
+                let mut grip = r.grip.unwrap_or(ground);
+                let mut shear = ground - grip;
+                shear -= n * n.dot(shear);
+                let limit = GRIP_SHEAR_K * kk;
+                if shear.length() > limit {
+                    grip += shear * (1.0 - limit / shear.length());
+                    shear *= limit / shear.length();
+                }
+                let j = shear.length() / kk;
+                let secant_k =
+                    if j < 1e-9 { s_max / kk } else { s_max * (1.0 - (-j).exp()) / shear.length() };
+                (Some(grip), secant_k)
+            } else {
+                (None, 0.0)
+            };
+            self.rollers[k].grip = anchor;
+            let frame1 = anchor.map_or(frame, |a| Pose::from_parts(a, rot));
+            let joint = self.rollers[k].joint;
             if let Some(j) = self.phys.joints.get_mut(joint, true) {
-                j.data.set_local_frame1(frame);
+                j.data.set_local_frame1(frame1);
                 j.data.set_local_frame2(chassis_pose.inverse() * frame);
-                j.data.set_motor(JointAxis::LinX, 0.0, belts[track], 0.0, damping);
-                j.data.set_motor(JointAxis::LinY, 0.0, 0.0, 0.0, damping);
+                j.data.set_motor(JointAxis::LinX, 0.0, belts[track], stiffness, damping);
+                j.data.set_motor(JointAxis::LinY, 0.0, 0.0, stiffness, damping);
                 j.data.set_motor_max_force(JointAxis::LinX, s_max);
                 j.data.set_motor_max_force(JointAxis::LinY, s_max);
             }
