@@ -49,23 +49,28 @@ pub struct ParticlesConfig {
     /// Speed limit, m/s (a safety net; contacts alone keep speeds far below it).
     #[serde(default = "d_max_speed")]
     pub max_speed_m_s: f64,
-    /// Cohesion acts across gaps up to this fraction of the diameter.
-    #[serde(default = "d_cohesion_range")]
-    pub cohesion_range: f64,
     /// Overlaps are pushed apart no faster than this, m/s (PhysX's max depenetration
     /// velocity): spawning into a crowd does not blow it apart.
     #[serde(default = "d_separation")]
     pub max_separation_speed_m_s: f64,
-    /// Contact friction between particles is this times tan(phi) at the loose void ratio.
-    /// Particles here do not roll, so bare tan(phi) at every contact piles them far
-    /// steeper than the soil's angle of repose (48 deg for sand at 1); 0.2 puts a poured
-    /// sand pile at its 33 deg.
-    #[serde(default = "d_friction_scale")]
-    pub friction_scale: f64,
+    /// The flank angle of a poured pile of frictionless, cohesionless particles, deg: the
+    /// packing's own (these particles do not roll). With the pairs' contact friction `mu`
+    /// a poured pile stands at `theta`, `tan(theta) = tan(frictionless_repose_deg) +
+    /// repose_friction_gain * mu`; the pairs' friction is that relation inverted at the
+    /// soil's angle of repose (module docs of `particles`). Measured in
+    /// `tests/particles.rs` (piles of 3,000): 27.7 deg, the same within a degree at 0.07 m,
+    /// 1 x 1 and at 25 mm, 2 x 2.
+    #[serde(default = "d_frictionless_repose")]
+    pub frictionless_repose_deg: f64,
+    /// How fast a poured pile's `tan(theta)` rises with the pairs' contact friction
+    /// (`frictionless_repose_deg`). Measured: 1.45 (least squares over friction 0 to 0.21
+    /// at both settings, every pile within 1.2 deg of the line).
+    #[serde(default = "d_repose_friction_gain")]
+    pub repose_friction_gain: f64,
     /// Contact friction of a particle on the grid is this times tan(phi) at the loose void
     /// ratio. The grid is the soil's continuum: a particle sliding on it shears soil on
     /// soil, with the soil's own friction (1), and the smooth grid has no grains for it to
-    /// interlock with, as the pairs do (which is why they need only `friction_scale`). It
+    /// interlock with, as the pairs do (which is why they need less). It
     /// is what a heap shoved along the ground resists with (the pile model's `tan(phi)`);
     /// over the FEE wedge's top, the grid moves with the blade (module docs of
     /// `particles`). Measured in `tests/particles.rs`: a blade skimming 5.1 kN of sand
@@ -105,14 +110,14 @@ fn d_damping() -> f64 {
 fn d_max_speed() -> f64 {
     10.0
 }
-fn d_cohesion_range() -> f64 {
-    0.1
-}
 fn d_separation() -> f64 {
     0.5
 }
-fn d_friction_scale() -> f64 {
-    0.2
+fn d_frictionless_repose() -> f64 {
+    27.7
+}
+fn d_repose_friction_gain() -> f64 {
+    1.45
 }
 fn d_ground_friction_scale() -> f64 {
     1.0
@@ -134,10 +139,10 @@ impl Default for ParticlesConfig {
             merge: true,
             damping_per_s: d_damping(),
             max_speed_m_s: d_max_speed(),
-            cohesion_range: d_cohesion_range(),
             max_separation_speed_m_s: d_separation(),
             sleep_speed_m_s: d_sleep(),
-            friction_scale: d_friction_scale(),
+            frictionless_repose_deg: d_frictionless_repose(),
+            repose_friction_gain: d_repose_friction_gain(),
             ground_friction_scale: d_ground_friction_scale(),
         }
     }
@@ -162,24 +167,23 @@ impl Validate for ParticlesConfig {
             ("merge_speed_m_s", self.merge_speed_m_s),
             ("merge_age_s", self.merge_age_s),
             ("damping_per_s", self.damping_per_s),
-            ("cohesion_range", self.cohesion_range),
             ("sleep_speed_m_s", self.sleep_speed_m_s),
-            ("friction_scale", self.friction_scale),
             ("ground_friction_scale", self.ground_friction_scale),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("expected a finite value >= 0, got {v}"));
             }
         }
-        if !(self.cohesion_range <= 1.0) {
+        if !(self.frictionless_repose_deg > 0.0 && self.frictionless_repose_deg < 90.0) {
             return bad(
-                "cohesion_range",
-                format!("expected a fraction in [0, 1], got {}", self.cohesion_range),
+                "frictionless_repose_deg",
+                format!("expected an angle in (0, 90) deg, got {}", self.frictionless_repose_deg),
             );
         }
         for (f, v) in [
             ("max_speed_m_s", self.max_speed_m_s),
             ("max_separation_speed_m_s", self.max_separation_speed_m_s),
+            ("repose_friction_gain", self.repose_friction_gain),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(f, format!("expected a finite value > 0, got {v}"));

@@ -17,12 +17,9 @@ impl Particles {
     pub(super) fn solve_pairs<const STAB: bool>(&mut self, r: f64, h: f64) {
         let d0 = 2.0 * r;
         let d02 = d0 * d0;
-        let pull_max = 2.0 * h * h;
         let sep = self.config.max_separation_speed_m_s * h;
-        let gap = d0 * self.config.cohesion_range;
-        let reach2 = if STAB { d02 } else { (d0 + gap) * (d0 + gap) };
         let (pos, prev) = (&mut self.pos, &mut self.prev);
-        for (&(a, b), &[si, mu, coh]) in self.pairs.iter().zip(&self.shares) {
+        for (&(a, b), &[si, mu]) in self.pairs.iter().zip(&self.shares) {
             let (i, j) = (a as usize, b as usize);
             // The stabilising pass works on the start positions: it removes the overlaps
             // the step began with (moving the prediction alike), not the ones gravity's
@@ -30,9 +27,8 @@ impl Particles {
             let (pi, pj) = if STAB { (prev[i], prev[j]) } else { (pos[i], pos[j]) };
             let d = [pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]];
             let dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            // The stabilising pass only removes overlaps; the others also pull a cohesive
-            // pair across a gap.
-            if dist2 >= reach2 || dist2 < 1e-24 || (dist2 >= d02 && !(coh > 0.0)) {
+            // Only overlaps act: the pairs carry no cohesion (module docs of `particles`).
+            if dist2 >= d02 || dist2 < 1e-24 {
                 continue;
             }
             let dist = dist2.sqrt();
@@ -42,51 +38,39 @@ impl Particles {
             // particle counts as the heavier, so a pile's weight reaches the ground in a
             // few passes instead of creeping down one layer per pass.
             let sj = 1.0 - si;
-            if dist < d0 {
-                // Outside the stabilising pass an overlap is resolved no faster than the
-                // separation speed limit (what is left, the next substep's stabilising
-                // pass removes without adding velocity).
-                let pen = if STAB { d0 - dist } else { (d0 - dist).min(sep) };
-                let mut ci = [si * pen * nrm[0], si * pen * nrm[1], si * pen * nrm[2]];
-                let mut cj = [sj * pen * nrm[0], sj * pen * nrm[1], sj * pen * nrm[2]];
-                if !STAB {
-                    // Friction on the relative tangential displacement of this substep.
-                    let (qi, qj) = (prev[i], prev[j]);
-                    let rel = [
-                        (pi[0] - qi[0]) - (pj[0] - qj[0]),
-                        (pi[1] - qi[1]) - (pj[1] - qj[1]),
-                        (pi[2] - qi[2]) - (pj[2] - qj[2]),
-                    ];
-                    let rn = rel[0] * nrm[0] + rel[1] * nrm[1] + rel[2] * nrm[2];
-                    let t = [rel[0] - rn * nrm[0], rel[1] - rn * nrm[1], rel[2] - rn * nrm[2]];
-                    let tl2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
-                    if tl2 > 0.0 {
-                        let lim = mu * pen;
-                        let k = if tl2 <= lim * lim { 1.0 } else { lim / tl2.sqrt() };
-                        // Removes the fraction k of the slip, shared as the push is.
-                        for c in 0..3 {
-                            ci[c] += si * k * t[c];
-                            cj[c] += sj * k * t[c];
-                        }
+            // Outside the stabilising pass an overlap is resolved no faster than the
+            // separation speed limit (what is left, the next substep's stabilising
+            // pass removes without adding velocity).
+            let pen = if STAB { d0 - dist } else { (d0 - dist).min(sep) };
+            let mut ci = [si * pen * nrm[0], si * pen * nrm[1], si * pen * nrm[2]];
+            let mut cj = [sj * pen * nrm[0], sj * pen * nrm[1], sj * pen * nrm[2]];
+            if !STAB {
+                // Friction on the relative tangential displacement of this substep.
+                let (qi, qj) = (prev[i], prev[j]);
+                let rel = [
+                    (pi[0] - qi[0]) - (pj[0] - qj[0]),
+                    (pi[1] - qi[1]) - (pj[1] - qj[1]),
+                    (pi[2] - qi[2]) - (pj[2] - qj[2]),
+                ];
+                let rn = rel[0] * nrm[0] + rel[1] * nrm[1] + rel[2] * nrm[2];
+                let t = [rel[0] - rn * nrm[0], rel[1] - rn * nrm[1], rel[2] - rn * nrm[2]];
+                let tl2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
+                if tl2 > 0.0 {
+                    let lim = mu * pen;
+                    let k = if tl2 <= lim * lim { 1.0 } else { lim / tl2.sqrt() };
+                    // Removes the fraction k of the slip, shared as the push is.
+                    for c in 0..3 {
+                        ci[c] += si * k * t[c];
+                        cj[c] += sj * k * t[c];
                     }
                 }
-                for c in 0..3 {
-                    pos[i][c] -= ci[c];
-                    pos[j][c] += cj[c];
-                    if STAB {
-                        prev[i][c] -= ci[c];
-                        prev[j][c] += cj[c];
-                    }
-                }
-            } else if !STAB {
-                // The pull closes the gap by twice `a h^2` at most, shared as a push is:
-                // with equal shares a pull and the push that follows it cancel (shared
-                // unequally and pushed by shares, a cohesive pair would gain momentum
-                // towards its upper particle with every pull and push, and fly off).
-                let pull = (coh * pull_max).min(dist - d0);
-                for c in 0..3 {
-                    pos[i][c] += si * pull * nrm[c];
-                    pos[j][c] -= sj * pull * nrm[c];
+            }
+            for c in 0..3 {
+                pos[i][c] -= ci[c];
+                pos[j][c] += cj[c];
+                if STAB {
+                    prev[i][c] -= ci[c];
+                    prev[j][c] += cj[c];
                 }
             }
         }

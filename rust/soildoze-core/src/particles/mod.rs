@@ -26,14 +26,14 @@
 //! (Newton's third law per step). Only the blade contacts count: the ground's friction on
 //! a shoved heap reaches the blade through the particles pressed against it.
 //!
-//! Friction (a departure from one friction per material): between particles it is
-//! `friction_scale` tan(phi) (0.2), the calibration that puts poured piles at their angle
-//! of repose, since these particles do not roll; on the grid it is `ground_friction_scale`
+//! Friction (a departure from one friction per material): between particles it is the
+//! friction at which a poured pile of them stands at the soil's angle of repose (Repose,
+//! below; these particles do not roll); on the grid it is `ground_friction_scale`
 //! tan(phi) (1), the soil's own: the grid is the soil's continuum, a particle sliding on it
 //! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
-//! resists with; at 0.2 tan(phi) on the grid too, a blade skimming 5.1 kN of 25 mm sand
+//! resists with; with the pairs' friction (then 0.2 tan(phi)) on the grid too, a blade skimming 5.1 kN of 25 mm sand
 //! particles (2 x 2) felt 0.296 tan(phi) W, 0.32 now; at the task's 0.07 m, 1 x 1, 0.29,
 //! 0.46 now (`tests/particles.rs`), while poured piles at the task's settings move by less than a
 //! degree (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg). Over a slice's FEE wedge
@@ -44,6 +44,43 @@
 //! wedge (`Q` 1.20x the pile model's on the 0.1 m cut, blade force 1.11x; 1.04x and 1.03x
 //! riding). Two passes transmit only part of the resistance of a heap 20 particles deep
 //! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.40 tan(phi) W.
+//!
+//! Repose (issue 20): the particles are the disturbed soil, the clods and grains the
+//! blade broke loose, and a heap of them should stand at the soil's
+//! `angle_of_repose_deg` `alpha`, as the grid's disturbed soil does under erosion. Poured
+//! piles of 3,000 particles (1.2 to 1.4 m high) at SoilDozeParticles-v0's settings (0.07 m,
+//! 1 substep x 1 pass), 6 seeds each (`tests/particles.rs`):
+//!
+//! - Cohesionless, the flank rises with the pairs' friction `mu` as `tan(theta) =
+//!   tan(27.7 deg) + 1.45 mu` (`frictionless_repose_deg`, `repose_friction_gain`; 27.6,
+//!   31.0, 35.5, 39.3, 42.7 deg at mu 0, 0.05, 0.12, 0.2, 0.3; 27.1, 34.9, 39.1 at 25 mm,
+//!   2 x 2): frictionless particles stand at 27.7 deg by their packing alone.
+//! - The pairs' former friction, 0.2 tan(phi_loose), squeezed the presets' loose phi
+//!   (18 to 36 deg) into mu 0.065 to 0.145, piles at 32.9 to 36.5 deg: sand 35.5 against
+//!   its 33, gravel 36.5 against 38, loam and clay without cohesion 34.2 and 32.9 against
+//!   36 and 40.
+//! - The former cohesive pull, the loose soil's cohesion `c(e_max)` over `pi r^2` (3 kPa,
+//!   1.3 g per loam particle; 12 kPa, 5.1 g per clay one), added 12 and 15 deg (46.0 and
+//!   47.9). That cohesion is the intact soil's at its loosest, and by Culmann a face of it
+//!   stands vertical up to `H_c = 4 c / gamma tan(45 deg + phi / 2)`: 1.28 m of loam and
+//!   4.4 m of clay, as tall as the heaps or taller, so they stood steep. Disturbed soil has
+//!   lost those bonds (the cut broke them between the clods): inverting Culmann, a 1.3 m
+//!   heap of the loose `phi` stands at `alpha` with `c_d = gamma H (1 - cos(alpha - phi)) /
+//!   (4 sin(alpha) cos(phi))`, 0.14 kPa for loam and 0.59 kPa for clay (5 % of `c(e_max)`),
+//!   whose critical heights, 0.06 and 0.21 m, are half a particle and a pair: at the scale of
+//!   the heaps what holds disturbed soil is the clods' interlock, which the repose
+//!   measures. A pull of that `c_d` on top of friction at `alpha` still raised the piles
+//!   2.2 (loam) and 3.3 (clay) deg: at every contact it holds a particle against its
+//!   weight, wherever it is on the flank.
+//!
+//! So the pairs carry the repose as friction, the relation above inverted at `alpha`
+//! ([`pair_friction`]: sand 0.085, loam 0.139, gravel 0.176, clay 0.216), and no cohesion,
+//! the same for every heap height as the grid's disturbed soil (erosion's repose rule).
+//! Measured at the task's settings (6 seeds): sand 32.4, gravel 37.4, loam 35.1, clay 39.8
+//! deg. Departure: a heap of loose soil with its `c_d` stands steeper than `alpha` below
+//! about a metre and shallower above; these heaps stand at `alpha` at any height, and
+//! cohesive particles do not clump. Cohesion stays where the soil is intact: the grid's
+//! FEE and erosion's cohesive limit.
 //!
 //! Volume: every particle carries an exact solid volume and a material. Carved solids
 //! wait per slice and material until they make a full particle (`4/3 pi r^3 / packing`
@@ -80,8 +117,9 @@ pub struct ParticleMaterial {
     pub solid: f64,
     /// Void ratio the particle's soil has (and takes back into the grid).
     pub void_ratio: f64,
-    /// Contact friction coefficient between particles: `friction_scale` tan(phi) at the
-    /// loose void ratio.
+    /// Contact friction coefficient between particles: the friction at which a poured
+    /// pile of them stands at the soil's angle of repose (`(tan(alpha) -
+    /// tan(frictionless_repose_deg)) / repose_friction_gain`, at least 0; module docs).
     pub friction: f64,
     /// Contact friction coefficient against the grid: `ground_friction_scale` tan(phi) at
     /// the loose void ratio (soil sliding on soil; module docs).
@@ -89,9 +127,6 @@ pub struct ParticleMaterial {
     /// Friction coefficient against the blade: tan(delta), the soil-tool friction the FEE
     /// uses (the scene's override or the material's).
     pub tool_friction: f64,
-    /// Cohesive pull between touching particles as an acceleration, m/s^2 (cohesion at the
-    /// loose void ratio over a contact of pi r^2, per particle mass).
-    pub cohesion_accel: f64,
     /// Weight per solid volume, N/m^3.
     pub unit_weight: f64,
 }
@@ -226,9 +261,9 @@ pub struct Particles {
     list: NeighbourList,
     /// Per substep, the listed pairs within the contact range.
     pairs: Vec<(u32, u32)>,
-    /// Per pair, the first particle's share of a push (the mass scaling by height), the
-    /// pair's contact friction and its cohesive acceleration.
-    shares: Vec<[f64; 3]>,
+    /// Per pair, the first particle's share of a push (the mass scaling by height) and the
+    /// pair's contact friction.
+    shares: Vec<[f64; 2]>,
     /// Per substep, the particles near the blade's plate.
     near_blade: Vec<u32>,
     /// The mass scaling's logistic, tabulated ([`stack_table`]).
@@ -311,14 +346,28 @@ fn stack_table() -> Vec<f64> {
         .collect()
 }
 
+/// The pairs' contact friction at which a poured pile stands at `repose_deg`: the measured
+/// `tan(theta) = tan(frictionless_repose_deg) + repose_friction_gain * mu` inverted, at
+/// least 0 (a repose below the frictionless pile's is out of reach; module docs).
+pub fn pair_friction(config: &ParticlesConfig, repose_deg: f64) -> f64 {
+    let base = config.frictionless_repose_deg.to_radians().tan();
+    ((repose_deg.to_radians().tan() - base) / config.repose_friction_gain).max(0.0)
+}
+
 /// Stabilising passes per substep (before the `iterations` solving passes).
 const STABILISING_PASSES: usize = 2;
 
 /// Bins of the surcharge lookup per slice.
 const Q_BINS: usize = 64;
 
+/// Pairs closer than `2 r (1 + CONTACT_MARGIN)` at a substep's prediction are the ones its
+/// passes check: a pass moves particles, so a pair just apart at the prediction may touch
+/// in a later pass (0.1, the range the cohesive pull had, under which the repose
+/// calibration was measured).
+const CONTACT_MARGIN: f64 = 0.1;
+
 /// The neighbour list's skin as a fraction of the radius: pairs up to `2 r (1 +
-/// cohesion_range) + SKIN r` apart are listed, and the list holds until a particle has
+/// CONTACT_MARGIN) + SKIN r` apart are listed, and the list holds until a particle has
 /// moved `SKIN r / 2` from where it was listed.
 const SKIN: f64 = 1.0;
 
@@ -336,15 +385,12 @@ impl Particles {
                 let e = m.loose_void_ratio;
                 let props = m.material.properties(e);
                 let solid = bulk / (1.0 + e);
-                let d = &m.material.density;
-                let mass = solid * d.particle_density_kg_m3 * (1.0 + d.water_content);
                 ParticleMaterial {
                     solid,
                     void_ratio: e,
-                    friction: config.friction_scale * props.friction_angle.tan(),
+                    friction: pair_friction(config, m.material.erosion.angle_of_repose_deg),
                     ground_friction: config.ground_friction_scale * props.friction_angle.tan(),
                     tool_friction: m.tool_friction_angle.tan(),
-                    cohesion_accel: props.cohesion * std::f64::consts::PI * r * r / mass,
                     unit_weight: m.solid_unit_weight,
                 }
             })
@@ -489,7 +535,7 @@ impl Particles {
         // Neighbours of the predicted positions, from the list (the particles that moved
         // half the skin listed again, or when too many did, the particles sorted by cell
         // and the list built anew).
-        let range = 2.0 * r * (1.0 + self.config.cohesion_range);
+        let range = 2.0 * r * (1.0 + CONTACT_MARGIN);
         let skin = SKIN * r;
         if !self.list.refresh(&self.pos, skin, range + skin, EXTRA_SHARE) {
             let cells = self.sort_by_cell(range + skin);
@@ -605,7 +651,7 @@ impl Particles {
     }
 
     /// The listed pairs within `range` at the predicted positions, with their shares of
-    /// a push, contact friction and cohesion.
+    /// a push and contact friction.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
     fn active_pairs(&mut self, range: f64) {
         let d0 = 2.0 * self.config.radius_m;
@@ -629,11 +675,7 @@ impl Particles {
             let share = table[k] + (table[k + 1] - table[k]) * (u - k as f64);
             let (mi, mj) =
                 (&self.materials[self.material[i] as usize], &self.materials[self.material[j] as usize]);
-            self.shares.push([
-                share,
-                0.5 * (mi.friction + mj.friction),
-                0.5 * (mi.cohesion_accel + mj.cohesion_accel),
-            ]);
+            self.shares.push([share, 0.5 * (mi.friction + mj.friction)]);
         }
     }
 
