@@ -57,14 +57,15 @@ pub struct ParticlesConfig {
     /// packing's own (these particles do not roll). With the pairs' contact friction `mu`
     /// a poured pile stands at `theta`, `tan(theta) = tan(frictionless_repose_deg) +
     /// repose_friction_gain * mu`; the pairs' friction is that relation inverted at the
-    /// soil's angle of repose (module docs of `particles`). Measured in
-    /// `tests/particles.rs` (piles of 3,000): 27.7 deg, the same within a degree at 0.07 m,
-    /// 1 x 1 and at 25 mm, 2 x 2.
+    /// soil's angle of repose (module docs of `particles`). Measured with
+    /// `tests/particles.rs`' pour (piles of 3,000, 12 seeds per friction): 28.3 deg at
+    /// 0.07 m, 1 x 1 (27.1 at 25 mm, 2 x 2, 4 seeds).
     #[serde(default = "d_frictionless_repose")]
     pub frictionless_repose_deg: f64,
     /// How fast a poured pile's `tan(theta)` rises with the pairs' contact friction
-    /// (`frictionless_repose_deg`). Measured: 1.45 (least squares over friction 0 to 0.21
-    /// at both settings, every pile within 1.2 deg of the line).
+    /// (`frictionless_repose_deg`). Measured: 1.31 (least squares over friction 0 to 0.25
+    /// in steps of 0.05, the means of 12 pours each within 1.2 deg of the line; at 25 mm,
+    /// 2 x 2 friction 0.12 and 0.2 within 0.4 deg of it).
     #[serde(default = "d_repose_friction_gain")]
     pub repose_friction_gain: f64,
     /// Contact friction of a particle on the grid is this times tan(phi) at the loose void
@@ -114,10 +115,10 @@ fn d_separation() -> f64 {
     0.5
 }
 fn d_frictionless_repose() -> f64 {
-    27.7
+    28.3
 }
 fn d_repose_friction_gain() -> f64 {
-    1.45
+    1.31
 }
 fn d_ground_friction_scale() -> f64 {
     1.0

@@ -34,8 +34,9 @@
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
 //! resists with; with the pairs' friction (then 0.2 tan(phi)) on the grid too, a blade skimming 5.1 kN of 25 mm sand
-//! particles (2 x 2) felt 0.296 tan(phi) W, 0.32 now; at the task's 0.07 m, 1 x 1, 0.29,
-//! 0.46 now (`tests/particles.rs`), while poured piles at the task's settings move by less than a
+//! particles (2 x 2) felt 0.296 tan(phi) W, 0.32 with the grid's tan(phi) (0.28 since the
+//! pairs carry the repose); at the task's 0.07 m, 1 x 1, 0.29, 0.46 (0.43)
+//! (`tests/particles.rs`), while poured piles at the task's settings move by less than a
 //! degree (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg). Over a slice's FEE wedge
 //! top (the length the blade asked `Q` over) the grid's soil is the wedge, which moves
 //! with the blade: the ground contacts there take friction against the blade's motion
@@ -43,18 +44,21 @@
 //! model's does; against the still grid, tan(phi) held it back and heaped it over the
 //! wedge (`Q` 1.20x the pile model's on the 0.1 m cut, blade force 1.11x; 1.04x and 1.03x
 //! riding). Two passes transmit only part of the resistance of a heap 20 particles deep
-//! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.40 tan(phi) W.
+//! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.40 tan(phi) W
+//! (0.33 since the pairs carry the repose).
 //!
 //! Repose (issue 20): the particles are the disturbed soil, the clods and grains the
 //! blade broke loose, and a heap of them should stand at the soil's
 //! `angle_of_repose_deg` `alpha`, as the grid's disturbed soil does under erosion. Poured
 //! piles of 3,000 particles (1.2 to 1.4 m high) at SoilDozeParticles-v0's settings (0.07 m,
-//! 1 substep x 1 pass), 6 seeds each (`tests/particles.rs`):
+//! 1 substep x 1 pass; `tests/particles.rs`' `pour`), 6 to 12 seeds each:
 //!
 //! - Cohesionless, the flank rises with the pairs' friction `mu` as `tan(theta) =
-//!   tan(27.7 deg) + 1.45 mu` (`frictionless_repose_deg`, `repose_friction_gain`; 27.6,
-//!   31.0, 35.5, 39.3, 42.7 deg at mu 0, 0.05, 0.12, 0.2, 0.3; 27.1, 34.9, 39.1 at 25 mm,
-//!   2 x 2): frictionless particles stand at 27.7 deg by their packing alone.
+//!   tan(28.3 deg) + 1.31 mu` (`frictionless_repose_deg`, `repose_friction_gain`; fitted
+//!   to 28.1, 30.9, 33.5, 37.5, 38.7, 40.4 deg at mu 0 to 0.25 in steps of 0.05, 12 seeds
+//!   from 100 each; at 25 mm, 2 x 2, 27.1, 34.9, 39.1 at mu 0, 0.12, 0.2):
+//!   frictionless particles stand at 28 deg by their packing alone. The line holds to
+//!   a degree up to mu 0.25; beyond it bends down (42.7 deg at 0.3, 48.5 at 0.5).
 //! - The pairs' former friction, 0.2 tan(phi_loose), squeezed the presets' loose phi
 //!   (18 to 36 deg) into mu 0.065 to 0.145, piles at 32.9 to 36.5 deg: sand 35.5 against
 //!   its 33, gravel 36.5 against 38, loam and clay without cohesion 34.2 and 32.9 against
@@ -74,11 +78,12 @@
 //!   weight, wherever it is on the flank.
 //!
 //! So the pairs carry the repose as friction, the relation above inverted at `alpha`
-//! ([`pair_friction`]: sand 0.085, loam 0.139, gravel 0.176, clay 0.216), and no cohesion,
+//! ([`pair_friction`]: sand 0.085, loam 0.144, gravel 0.185, clay 0.229), and no cohesion,
 //! the same for every heap height as the grid's disturbed soil (erosion's repose rule).
-//! Measured at the task's settings (6 seeds): sand 32.4, gravel 37.4, loam 35.1, clay 39.8
-//! deg. Departure: a heap of loose soil with its `c_d` stands steeper than `alpha` below
-//! about a metre and shallower above; these heaps stand at `alpha` at any height, and
+//! Measured at the task's settings, 24 seeds (9 to 20, 200 to 211): sand 33.2, gravel
+//! 38.2, loam 36.2, clay 39.5 deg (repose 33, 38, 36, 40), single pours within 3.2 deg.
+//! Departure: a heap of loose soil with its `c_d` stands steeper than `alpha` below
+//! 1.3 m and shallower above; these heaps stand at `alpha` at any height, and
 //! cohesive particles do not clump. Cohesion stays where the soil is intact: the grid's
 //! FEE and erosion's cohesive limit.
 //!
