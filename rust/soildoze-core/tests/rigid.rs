@@ -69,6 +69,10 @@ fn parked_on_a_15_degree_cross_slope_it_holds_and_stays_upright() {
     }
     let p = m.state.position;
     let slid = (p[0] - p0[0]).hypot(p[1] - p0[1]);
+    println!(
+        "15 deg cross slope parked: slid {slid:.4} m in 10 s, roll {:.2} deg",
+        m.state.chassis_roll.to_degrees()
+    );
     assert!(slid < 0.3, "slid {slid} m in 10 s");
     assert!(!m.tipped());
     // Lying on the slope (15 deg), a little more where the downhill track sinks deeper.
@@ -82,10 +86,16 @@ fn parked_on_a_60_degree_cross_slope_it_tips_or_slides_away_within_5_s() {
     let (mut w, mut m) = on_sand(dt, 0.0, 60f64.to_radians().tan());
     let p0 = m.state.position;
     let mut gone = false;
-    for _ in 0..(5.0 / dt) as usize {
+    for i in 0..(5.0 / dt) as usize {
         m.step(&mut w, &RELEASED);
         let p = m.state.position;
         if m.tipped() || (p[1] - p0[1]).abs() > 1.0 {
+            println!(
+                "60 deg cross slope parked: {} after {:.2} s (slid {:.2} m)",
+                if m.tipped() { "tipped" } else { "slid 1 m" },
+                (i + 1) as f64 * dt,
+                (p[1] - p0[1]).abs()
+            );
             gone = true;
             break;
         }
