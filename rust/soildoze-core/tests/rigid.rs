@@ -466,7 +466,7 @@ fn clay_cut(rate: f64, secs: f64) -> (Vec<[f64; 3]>, RigidCtl) {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: the stalled clay cut chatters (6.9 kN mean step-to-step change on 12 kN at 60 Hz); the FEE's move-down reaction tanh(C1 v_z) is an explicit damper of slope ~10 MN s/m at the heave velocity (issue 19)"]
+#[ignore = "Measured defect, not fixed: the stalled clay cut chatters (19.5 kN mean step-to-step change on 19.8 kN at 60 Hz); the FEE's move-down reaction tanh(C1 v_z) is an explicit damper of slope ~10 MN s/m at the heave velocity (issue 19; branch rigid3 tries it as a bounded hold)"]
 fn a_stalled_clay_cut_holds_a_steady_blade_force_at_60_and_240_hz() {
     // Measured before the fix at 240 Hz: the blade's force chattered with a period of three
     // steps between about 7 and 19 kN (the FEE's move-down reaction at the chassis' heave
@@ -483,7 +483,7 @@ fn a_stalled_clay_cut_holds_a_steady_blade_force_at_60_and_240_hz() {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: at 20 Hz the stalled cut creeps on at 0.11 m/s and stops 0.2 m further than at 240 Hz (cause not established; issue 19)"]
+#[ignore = "Measured defect, not fixed: at 20 Hz the stalling cut still moves at 0.47 m/s in its last 0.5 s, against 0.03 m/s at 240 Hz (the explicit move-down reaction; issue 19)"]
 fn a_stalling_cut_has_the_same_outcome_at_20_and_240_hz() {
     let outcome = |rate: f64| {
         let (run, m) = clay_cut(rate, 2.0);
@@ -674,7 +674,7 @@ fn edge_world(dt: f64, x_edge: f64, drop: f64, slope: f64) -> SoilWorld {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: after a 0.3 m step at 60 Hz the pitch rate keeps 1.07 rad/s peaks 6 s later (cause not established; issue 19)"]
+#[ignore = "Measured defect, not fixed: the 0.3 m step settles, but over a crest falling at 0.35 the pitch rate keeps 0.90 rad/s peaks at 60 Hz (cause not established; issue 19)"]
 fn off_a_step_and_over_a_crest_the_pitch_oscillation_decays() {
     for (name, drop, slope) in [("0.3 m step", 0.3, 0.0), ("crest", 0.0, 0.35)] {
         for rate in [60.0, 240.0] {
