@@ -27,3 +27,20 @@ SoilDozeBlade-v0:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[128, 128])"
+# A first setting for the site (untuned): the Dict observation through MultiInputPolicy and
+# a Dict replay buffer, the reward normalised as PPO's entry does, a long horizon (an episode
+# is 3,000 steps).
+SoilDozeLevel-v0:
+  n_timesteps: 100000
+  n_envs: 4
+  policy: MultiInputPolicy
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+  learning_rate: 3.0e-4
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 5000
+  gamma: 0.995
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[256, 256])"

@@ -22,12 +22,13 @@
 //! - traction is a bounded implicit damper per roller (a rapier joint velocity motor in the
 //!   pad's tangent plane, anchored to the world): its target is the belt's speed along the
 //!   track and zero across it, its force bound the roller's Mohr-Coulomb strength
-//!   `A c + N tan(phi)` (on the last step's load), and its damping the Janosi-Hanamoto
-//!   secant `S j(s) / (s v)` at the last step's slip, so the steady traction at slip `s` is
-//!   `S j(s)` and the solve stays implicit at any step. A stopped belt lays no new track, so
-//!   its rollers also hold as springs on the soil's shear displacement since they gripped
-//!   (Janosi-Hanamoto in displacement, `S (1 - exp(-j / K))`, the secant as the stiffness):
-//!   parked on a slope the machine settles within a few `K` and stays. Side-slip, skid steering, slope
+//!   `A c + N tan(phi)` (on its share of the last step's load, the elastic foundation's
+//!   linear distribution), and its damping the Janosi-Hanamoto secant `S j(s) / (s v)` at
+//!   the last step's slip, so the steady traction at slip `s` is `S j(s)` and the solve
+//!   stays implicit at any step. A stopped belt lays no new track, so its rollers also hold
+//!   as springs on the soil's shear displacement since they gripped (Janosi-Hanamoto in
+//!   displacement, `S (1 - exp(-j / K))`, the secant as the stiffness): parked on a slope
+//!   the machine settles within a few `K` and stays. Side-slip, skid steering, slope
 //!   holding and tipping come out of the solver. (Contact friction with the belt's speed as
 //!   the contacts' tangent velocity cannot carry the slip law: rapier's friction is a hard
 //!   velocity constraint with a bound, so the slip would enter only as a bound or a target
@@ -72,7 +73,7 @@ const PAD_HALF_M: [f64; 3] = [0.5, 0.5, 0.25];
 const GRIP_SHEAR_K: f64 = 5.0;
 
 /// Below this speed a track's slip is measured against it, m/s (as the quasi-static
-/// machine): a stopped belt holds like a stiff damper.
+/// machine): a stopped belt's damper is stiff (beside its grip's spring).
 const SLIP_SPEED_FLOOR: f64 = 0.05;
 
 /// Time over which a roller's sinkage follows its load, s (as the quasi-static machine).
@@ -83,7 +84,7 @@ const SINKAGE_LAG_S: f64 = 0.2;
 /// positions integrated in the biased pass drift from the velocities reported after it: a
 /// machine held by a drawbar pull of 1.1 times its tracks' strength, its belts spinning, crept
 /// on at 0.065 m/s while its velocity read 0.02. Two iterations bring that to 0.004 m/s (four
-/// to 0.002) for 6-10 % more time per step (`cargo bench -p soildoze-core --bench ctl_step`).
+/// to 0.002) for 5-10 % more time per step (`cargo bench -p soildoze-core --bench ctl_step`).
 const PGS_ITERATIONS: usize = 2;
 
 /// Damping of the blade's holding motor (acceleration-based, per second): large enough to
