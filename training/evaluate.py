@@ -141,8 +141,9 @@ def evaluate(
         if hasattr(policy, "reset"):
             policy.reset()
         error0, rms0 = info["volume_error_m3"], info["rms_error_m"]
-        ret, stalls, frames, above = 0.0, 0, [], []
+        ret, stalls, frames, above, steps = 0.0, 0, [], [], 0
         while True:
+            steps += 1
             obs, r, term, trunc, info = env.step(policy(obs))
             ret += float(r)
             above.append(edge_above_target(obs))
@@ -163,6 +164,9 @@ def evaluate(
                 # below it digs a trench.
                 "edge_above_m": float(np.mean(above)),
                 "edge_off_m": float(np.mean(np.abs(above))),
+                # Only a machine that can roll over reports it (the rapier3d one).
+                "tipped": bool(info.get("tipped", False)),
+                "steps": steps,
             }
         )
         if frames:
@@ -186,7 +190,7 @@ def print_table(name: str, rows: list[dict[str, float]]) -> None:
             f"| {r['seed']} | {r['return']:.3f} | {r['rms_error_m']:.4f} | {r['moved_m3']:.3f} "
             f"| {r['stalled_steps']} | {r['edge_above_m']:.4f} | {r['edge_off_m']:.4f} |"
         )
-    mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k != "seed"}
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k not in ("seed", "tipped")}
     print(
         f"| mean | {mean['return']:.3f} | {mean['rms_error_m']:.4f} | {mean['moved_m3']:.3f} "
         f"| {mean['stalled_steps']:.1f} | {mean['edge_above_m']:.4f} | {mean['edge_off_m']:.4f} |"
@@ -197,6 +201,8 @@ def print_table(name: str, rows: list[dict[str, float]]) -> None:
         f"final over initial RMS error: mean {mean['rms_ratio']:.2f} ({min(ratios):.2f}-"
         f"{max(ratios):.2f}), under a third on {third} of {len(rows)}"
     )
+    tipped = [r["steps"] for r in rows if r["tipped"]]
+    print(f"rolled over: {len(tipped)} of {len(rows)}" + (f", at steps {tipped}" if tipped else ""))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -54,6 +54,8 @@ def test_train_then_evaluate_a_few_hundred_steps(tmp_path: Path) -> None:
         cwd=tmp_path,
     ).stdout
     assert "| mean |" in out and (run / "episode.gif").stat().st_size > 10_000
+    # The quasi-static loader cannot roll over: the count README quotes for the rigid one.
+    assert "rolled over: 0 of 1" in out
     # Its entry scales the reward: the statistics are saved beside both models.
     assert (run / "vecnormalize.pkl").exists() and (run / "best_vecnormalize.pkl").exists()
     # A second run gets the next number; a missing hyperparameter entry is an error.

@@ -647,6 +647,7 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
         let l = cfg.tracks.contact_length_m;
         for &(pull, slip, _) in &curve[1..10] {
             let j = janosi_hanamoto(slip, l, shear_k);
+            println!("{soil}: {:.2} of the strength, slip {slip:.3}, j(s) {j:.3}", pull / strength);
             assert!((j - pull / strength).abs() < 0.05, "{soil}: slip {slip} at {pull} N: j {j}");
         }
         for &(pull, slip, speed) in &curve[11..] {

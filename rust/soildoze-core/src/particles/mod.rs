@@ -33,19 +33,18 @@
 //! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
-//! resists with; with the pairs' friction (then 0.2 tan(phi)) on the grid too, a blade skimming 5.1 kN of 25 mm sand
-//! particles (2 x 2) felt 0.296 tan(phi) W, 0.32 with the grid's tan(phi) (0.28 since the
-//! pairs carry the repose); at the task's 0.07 m, 1 x 1, 0.29, 0.46 (0.43)
-//! (`tests/particles.rs`), while poured piles at the task's settings move by less than a
-//! degree (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg). Over a slice's FEE wedge
+//! resists with: a blade skimming 5.1 kN of 25 mm sand particles (2 x 2) feels 0.28
+//! tan(phi) W, and 0.43 at the task's 0.07 m, 1 x 1 (`tests/particles.rs`; with the pairs'
+//! friction on the grid too it was 0.29 at the task's settings, CHANGELOG.md). The grid's
+//! friction barely moves poured piles (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg
+//! under the pairs' former friction). Over a slice's FEE wedge
 //! top (the length the blade asked `Q` over) the grid's soil is the wedge, which moves
 //! with the blade: the ground contacts there take friction against the blade's motion
 //! (the wedge's, taken as the blade's), so the surcharge rides on the wedge as the pile
 //! model's does; against the still grid, tan(phi) held it back and heaped it over the
 //! wedge (`Q` 1.20x the pile model's on the 0.1 m cut, blade force 1.11x; 1.04x and 1.03x
 //! riding). Two passes transmit only part of the resistance of a heap 20 particles deep
-//! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.40 tan(phi) W
-//! (0.33 since the pairs carry the repose).
+//! to the blade: at 25 mm, 2 substeps x 4 passes, the skimming blade feels 0.33 tan(phi) W.
 //!
 //! Repose (issue 20): the particles are the disturbed soil, the clods and grains the
 //! blade broke loose, and a heap of them should stand at the soil's
