@@ -2,6 +2,7 @@
 //! slammed and pressed, full speed into a mound, a 30 degree slope, very soft and very
 //! stiff soils, time steps from 1/240 to 1/20 s; and its tractive behaviour.
 
+use soildoze_core::config::CtlConfig;
 use soildoze_core::config::{OverrideValue, Scene};
 use soildoze_core::vehicle::tractive::{cut_at, drawbar_curve, level_scene};
 use soildoze_core::vehicle::{CtlCommand, MachineWorld};
@@ -173,6 +174,25 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
         // 45 kN exceeds both drives' 40 kN: the tracks spin, the machine stops.
         assert!(last.slip > 0.95 && last.speed.abs() < 0.02, "{soil}: {last:?}");
         assert!(curve[1].slip < 0.05, "{soil}: 5 kN already slips {:?}", curve[1]);
+    }
+}
+
+#[test]
+fn at_full_speed_the_drive_s_power_bounds_the_pull_times_the_speed() {
+    // Clay's strength (45 kN) is above the drive's 40 kN, so the drive sets the pull: its
+    // 40 kN at low speed and, above 1.1 m/s, its 44 kW over the speed. At the belts' top
+    // speed a pull of 10 kN leaves the machine near the belt speed; 20 and 30 kN slow it to
+    // where the tracks' force times the speed is the power.
+    let cfg = CtlConfig::load("ctl").unwrap();
+    let power = cfg.tracks.max_drive_power_w;
+    let top = cfg.tracks.max_speed_m_s;
+    let pulls = [10_000.0, 20_000.0, 30_000.0];
+    let curve = drawbar_curve("clay", 1.0, &pulls, 4.0, None).unwrap();
+    println!("{curve:?}");
+    assert!(curve[0].speed > 0.9 * top && curve[0].speed < top, "10 kN: {:?}", curve[0]);
+    for p in &curve[1..] {
+        let drawn = p.pull * p.speed / power;
+        assert!(drawn < 1.0 + 1e-3 && drawn > 0.93, "{:?}: {:.3} of the power at the drawbar", p, drawn);
     }
 }
 

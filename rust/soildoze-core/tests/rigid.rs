@@ -7,7 +7,7 @@ use soildoze_core::config::{CtlConfig, OverrideValue, Scene};
 use soildoze_core::env::task::GradingTask;
 use soildoze_core::info::{Info, InfoValue};
 use soildoze_core::soil::state::GRAVITY;
-use soildoze_core::vehicle::ctl::janosi_hanamoto;
+use soildoze_core::vehicle::ctl::{drive_force, janosi_hanamoto};
 use soildoze_core::vehicle::tractive::level_scene;
 use soildoze_core::vehicle::{CtlCommand, RigidCtl};
 use soildoze_core::world::SoilWorld;
@@ -604,8 +604,9 @@ fn very_soft_soil_sinks_it_deep_and_slows_it() {
 
 #[test]
 fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
-    // Pulls in tenths of the tracks' Mohr-Coulomb strength `A c + W tan(phi)` up to 1.2 of it:
-    // the tracks hold with growing slip below it and spin above it.
+    // Pulls in tenths of what the tracks hold, their Mohr-Coulomb strength `A c + W tan(phi)`
+    // or (firm clay's 45 kN) their drives' 2 x 20 kN at this speed, up to 1.2 of it: the
+    // tracks hold with growing slip below it and spin above it.
     let dt = 1.0 / 60.0;
     for soil in ["sand", "loam", "clay"] {
         let mut last_slip = -1.0;
@@ -617,12 +618,14 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
         let area = 2.0 * cfg.tracks.width_m * cfg.tracks.contact_length_m;
         let weight = (cfg.chassis.mass_kg + cfg.arm.mass_kg + cfg.blade.mass_kg) * GRAVITY;
         let strength = area * props.cohesion + weight * props.friction_angle.tan();
+        let belt = 0.3;
+        let holds = strength.min(2.0 * drive_force(&cfg.tracks, belt * cfg.tracks.max_speed_m_s));
         for k in 0..=12 {
-            let pull = 0.1 * strength * k as f64;
+            let pull = 0.1 * holds * k as f64;
             let mut w = w0.clone();
             let mut m = RigidCtl::new(cfg.clone(), &w, 4.0, 0.0, 0.0, dt);
             m.set_arms(&w, 0.5, 0.0);
-            let cmd = CtlCommand { tracks: [0.3; 2], lift: 0.0, pitch: 0.0 };
+            let cmd = CtlCommand { tracks: [belt; 2], lift: 0.0, pitch: 0.0 };
             let (mut slip, mut speed) = (0.0, 0.0);
             for i in 0..(4.0 / dt) as usize {
                 m.step_with_drawbar(&mut w, &cmd, pull);
@@ -637,13 +640,15 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
             curve.push((pull, slip, speed));
         }
         println!(
-            "{soil} (strength {:.1} kN): {:?}",
+            "{soil} (strength {:.1} kN, holds {:.1} kN): {:?}",
             strength / 1e3,
+            holds / 1e3,
             curve.iter().map(|c| format!("{:.1} kN {:.3}", c.0 / 1e3, c.1)).collect::<Vec<_>>()
         );
         assert!(curve[1].1 < 0.05, "{soil}: a tenth of the strength already slips {}", curve[1].1);
         // Below it the slip is Janosi-Hanamoto's: the pull is S j(s) (within 0.05 S; at a
-        // tenth of S the slip is a few thousandths, where the measure is coarsest).
+        // tenth of S the slip is a few thousandths, where the measure is coarsest), S the
+        // soil's strength whichever bounds the pull.
         let l = cfg.tracks.contact_length_m;
         for &(pull, slip, _) in &curve[1..10] {
             let j = janosi_hanamoto(slip, l, shear_k);
@@ -654,6 +659,41 @@ fn drawbar_pull_grows_with_slip_until_the_tracks_spin() {
             assert!(slip > 0.95 && speed.abs() < 0.02, "{soil}: at {pull} N slip {slip}, speed {speed}");
         }
     }
+}
+
+#[test]
+fn at_full_speed_the_drive_s_power_bounds_the_pull_times_the_speed() {
+    // As the quasi-static machine's test (tests/ctl.rs): on clay (45 kN of strength) the
+    // drive's 40 kN and 44 kW set the pull; at top belt speed 20 and 30 kN slow the machine
+    // to where pull times speed is the power, 45 kN holds it.
+    let dt = 1.0 / 60.0;
+    let w0 = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
+    let cfg = CtlConfig::load("ctl").unwrap();
+    let power = cfg.tracks.max_drive_power_w;
+    let mut out = Vec::new();
+    for pull in [10_000.0, 20_000.0, 30_000.0, 45_000.0] {
+        let mut w = w0.clone();
+        let mut m = RigidCtl::new(cfg.clone(), &w, 4.0, 0.0, 0.0, dt);
+        m.set_arms(&w, 0.5, 0.0);
+        let cmd = CtlCommand { tracks: [1.0; 2], lift: 0.0, pitch: 0.0 };
+        let mut speed = 0.0;
+        for i in 0..(5.0 / dt) as usize {
+            m.step_with_drawbar(&mut w, &cmd, pull);
+            finite(&m);
+            if i >= (4.0 / dt) as usize {
+                speed += m.state.speed * dt;
+            }
+        }
+        out.push((pull, speed, m.state.traction_limit));
+    }
+    println!("pull, speed, traction limit: {out:?}");
+    let top = cfg.tracks.max_speed_m_s;
+    assert!(out[0].1 > 0.9 * top && out[0].1 < top, "10 kN: {:?}", out[0]);
+    for &(pull, speed, _) in &out[1..3] {
+        let drawn = pull * speed / power;
+        assert!(drawn < 1.02 && drawn > 0.93, "{pull} N at {speed} m/s: {drawn:.3} of the power");
+    }
+    assert!(out[3].1.abs() < 0.02, "45 kN against a 40 kN drive: {:?}", out[3]);
 }
 
 /// Level sand with the ground beyond `x_edge` lowered: by `drop` m (a step), or falling

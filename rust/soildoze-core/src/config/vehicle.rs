@@ -33,8 +33,12 @@ pub struct TrackConfig {
     pub points: usize,
     /// Top belt speed, m/s.
     pub max_speed_m_s: f64,
-    /// Largest drive force per track, N.
+    /// Largest drive force per track, N (at low travel speed).
     pub max_drive_force_n: f64,
+    /// Power the drive gives both belts together, W: above the speed at which a track's
+    /// largest force takes its half of it, its force is the half over its travel speed
+    /// (the tractive-effort curve, `vehicle::ctl::drive_force`).
+    pub max_drive_power_w: f64,
 }
 
 /// `[arm]` of a vehicle file.
@@ -125,6 +129,7 @@ impl CtlConfig {
             ("tracks.gauge_m", self.tracks.gauge_m),
             ("tracks.max_speed_m_s", self.tracks.max_speed_m_s),
             ("tracks.max_drive_force_n", self.tracks.max_drive_force_n),
+            ("tracks.max_drive_power_w", self.tracks.max_drive_power_w),
             ("arm.mass_kg", self.arm.mass_kg),
             ("arm.max_rate_rad_s", self.arm.max_rate_rad_s),
             ("arm.max_torque_n_m", self.arm.max_torque_n_m),

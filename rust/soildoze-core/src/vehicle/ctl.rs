@@ -9,7 +9,9 @@
 //!   load) as set-valued friction: they stop the machine and hold it, never push it back;
 //! - traction: each track develops the Janosi-Hanamoto share `1 - K/(s L) (1 - e^(-s L/K))`
 //!   of its Mohr-Coulomb strength `A c + N tan(phi)` at slip `s`, and no more than its
-//!   drive's force, so a cut that asks for more stalls the machine and the tracks slip;
+//!   drive's force at its travel speed ([`drive_force`]: the largest force, and above the
+//!   speed where that takes the track's half of the drive power, the half over the speed),
+//!   so a cut that asks for more stalls the machine and the tracks slip;
 //! - heave, pitch and roll are quasi-static: the chassis lies on the plane fitted to the
 //!   ground under its tracks, lowered by each track's Bekker sinkage
 //!   `z = (p / (k_c / b + k_phi))^(1/n)` under its own load, so it climbs mounds and slopes,
@@ -27,7 +29,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::config::CtlConfig;
+use crate::config::{CtlConfig, TrackConfig};
 use crate::soil::material::TerramechanicsSection;
 use crate::soil::state::GRAVITY;
 use crate::tool::blade::BladePose;
@@ -87,6 +89,14 @@ pub struct CtlState {
     pub blade_pose: BladePose,
 }
 
+/// The tractive-effort curve of one track's drive at travel speed `travel` (m/s), N: its
+/// largest force at low speed and, above the speed where that force takes the track's half
+/// of the drive power, that half over the speed (the rimpull curve of a specification
+/// sheet, on the ground speed: the slip's loss is not charged to the engine).
+pub fn drive_force(t: &TrackConfig, travel: f64) -> f64 {
+    t.max_drive_force_n.min(0.5 * t.max_drive_power_w / travel.abs().max(1e-9))
+}
+
 /// Janosi-Hanamoto: the fraction of the largest traction a track of length `l` develops at
 /// slip `s`, `1 - K / (s l) (1 - exp(-s l / K))`.
 pub fn janosi_hanamoto(s: f64, l: f64, k: f64) -> f64 {
@@ -136,8 +146,10 @@ const BLADE_UNLOAD_SHARE: f64 = 0.9;
 struct TrackSoil {
     /// Mohr-Coulomb strength of the contact `A c + N tan(phi)`, N.
     strength: f64,
-    /// Drive force limit, N.
+    /// Largest drive force, N.
     drive: f64,
+    /// The track's half of the drive power, W.
+    power: f64,
     /// Janosi-Hanamoto `K`, m.
     k: f64,
     /// Belt speed, m/s.
@@ -148,7 +160,12 @@ impl TrackSoil {
     /// Traction along the heading at ground speed `v`, N: decreasing in `v`.
     fn traction(&self, v: f64, l: f64) -> f64 {
         let s = ((self.belt - v) / self.belt.abs().max(SLIP_SPEED_FLOOR)).clamp(-1.0, 1.0);
-        s.signum() * (self.strength * janosi_hanamoto(s, l, self.k)).min(self.drive)
+        s.signum() * (self.strength * janosi_hanamoto(s, l, self.k)).min(self.drive_at(v))
+    }
+
+    /// The drive's force at ground speed `v`, N ([`drive_force`]).
+    fn drive_at(&self, v: f64) -> f64 {
+        self.drive.min(self.power / v.abs().max(1e-9))
     }
 }
 
@@ -557,7 +574,10 @@ impl Ctl {
                 0.0
             }
         });
-        let limit = soils.iter().map(|s| s.strength.min(s.drive)).sum();
+        let limit = [0, 1]
+            .map(|k| soils[k].strength.min(soils[k].drive_at(v + if k == 0 { -w } else { w } * half_gauge)))
+            .iter()
+            .sum();
         self.state = self.sense(slip, traction, limit, forward_resist + rolling, (-on_blade).to_array());
         report
     }
@@ -653,6 +673,7 @@ impl Ctl {
         TrackSoil {
             strength: t.width_m * t.contact_length_m * c + self.loads[k] * tan,
             drive: t.max_drive_force_n,
+            power: 0.5 * t.max_drive_power_w,
             k: kk,
             belt,
         }

@@ -23,7 +23,8 @@
 //!   pad's tangent plane, anchored to the world): its target is the belt's speed along the
 //!   track and zero across it, its force bound the roller's Mohr-Coulomb strength
 //!   `A c + N tan(phi)` (on its share of the last step's load, the elastic foundation's
-//!   linear distribution), and its damping the Janosi-Hanamoto secant `S j(s) / (s v)` at
+//!   linear distribution; along a driven track, scaled so that the track's total is no
+//!   more than its drive gives at its travel speed, [`drive_force`]), and its damping the Janosi-Hanamoto secant `S j(s) / (s v)` at
 //!   the last step's slip, so the steady traction at slip `s` is `S j(s)` and the solve
 //!   stays implicit at any step. A stopped belt lays no new track, so its rollers also hold
 //!   as springs on the soil's shear displacement since they gripped (Janosi-Hanamoto in
@@ -45,8 +46,7 @@
 //!
 //! Not yet modelled: arms and blade as jointed bodies with relief-bounded cylinder motors;
 //! the soil's moment on the blade (the force acts at the edge); ruts left in the grid; the
-//! tracks' compaction (rolling) resistance; the drive's force and power limit (the soil's
-//! strength bounds the traction, not the drive); a Coulomb circle for the traction (its
+//! tracks' compaction (rolling) resistance; a Coulomb circle for the traction (its
 //! bound applies to the along and across axes each); a collider for the chassis' body (a
 //! machine that tips over falls through the ground: the task ends the episode first).
 
@@ -57,7 +57,7 @@ use rapier3d_f64::prelude::*;
 use crate::config::CtlConfig;
 use crate::soil::state::GRAVITY;
 use crate::tool::blade::BladePose;
-use crate::vehicle::ctl::{bekker_sinkage, janosi_hanamoto, rot_y, CtlCommand, CtlState};
+use crate::vehicle::ctl::{bekker_sinkage, drive_force, janosi_hanamoto, rot_y, CtlCommand, CtlState};
 use crate::world::{SoilWorld, StepReport};
 
 /// Roller radius, m: small against the rollers' spacing.
@@ -576,30 +576,54 @@ impl RigidCtl {
         let area = t.width_m * t.contact_length_m / t.points as f64;
         let mut strength = [0.0; 2];
         let mut shear_k = [0.0; 2];
-        for k in 0..self.rollers.len() {
+        let grounds: Vec<(DVec3, DVec3, DQuat, f64, f64)> = self
+            .rollers
+            .iter()
+            .map(|r| {
+                let p = origin + axes * r.contact;
+                let n = surface_normal(soil, p.x, p.y);
+                let ground = DVec3::new(p.x, p.y, soil.grid.sample(p.x, p.y) - r.sinkage);
+                let along = (axes.col(0) - n * n.dot(axes.col(0))).normalize();
+                let rot = DQuat::from_mat3(&DMat3::from_cols(along, n.cross(along), n));
+                let (c, tan, kk) = soil.soil_at(p.x, p.y).map_or((0.0, 0.6, 0.01), |(m, s)| {
+                    (
+                        s.cohesion,
+                        s.friction_angle.tan(),
+                        soil.materials[m].material.terramechanics.shear_modulus_k_m,
+                    )
+                });
+                // Mohr-Coulomb strength on the last step's load share: the damper's bound.
+                // (On its own contact's load, the cohesion held only under the rollers the
+                // solver happened to load: parked across stiff clay it slid at 35 deg, not
+                // tipped.) A roller off the ground holds nothing, its cohesion included.
+                let s_max = if r.share > 0.0 { area * c + r.share * tan } else { 0.0 };
+                (p, ground, rot, s_max, kk)
+            })
+            .collect();
+        for (r, g) in self.rollers.iter().zip(&grounds) {
+            strength[r.track] += g.3;
+            shear_k[r.track] += g.4 / t.points as f64;
+        }
+        // A driven belt pushes with no more than its drive gives at the track's travel
+        // speed (the tractive-effort curve): each roller's share of the soil's strength is
+        // scaled down alike. A stopped belt is braked: the soil alone bounds its grip.
+        let drive_share = [0, 1].map(|k| {
+            let side = if k == 0 { 0.5 } else { -0.5 } * t.gauge_m;
+            let centre = origin + axes * DVec3::new(0.0, side, -cfg.chassis.com_height_m);
+            let travel = self.body().velocity_at_point(centre).dot(axes.col(0));
+            let drive = drive_force(t, travel);
+            if belts[k] != 0.0 && strength[k] > drive {
+                drive / strength[k]
+            } else {
+                1.0
+            }
+        });
+        for (k, &(p, ground, rot, s_max, kk)) in grounds.iter().enumerate() {
             let r = &self.rollers[k];
-            let p = origin + axes * r.contact;
-            let n = surface_normal(soil, p.x, p.y);
-            let ground = DVec3::new(p.x, p.y, soil.grid.sample(p.x, p.y) - r.sinkage);
-            let along = (axes.col(0) - n * n.dot(axes.col(0))).normalize();
-            let rot = DQuat::from_mat3(&DMat3::from_cols(along, n.cross(along), n));
+            let n = rot * DVec3::Z;
+            let along = rot * DVec3::X;
             let pad = Pose::from_parts(ground - n * PAD_HALF_M[2], rot);
             self.phys.colliders[r.pad].set_position(pad);
-            let (c, tan, kk) = soil.soil_at(p.x, p.y).map_or((0.0, 0.6, 0.01), |(m, s)| {
-                (
-                    s.cohesion,
-                    s.friction_angle.tan(),
-                    soil.materials[m].material.terramechanics.shear_modulus_k_m,
-                )
-            });
-            // Mohr-Coulomb strength on the last step's load share: the damper's bound. (On
-            // its own contact's load, the cohesion held only under the rollers the solver
-            // happened to load: parked across stiff clay it slid at 35 deg, not tipped.)
-            let s_max = area * c + r.share * tan;
-            // A roller off the ground holds nothing, its cohesion included.
-            let s_max = if r.share > 0.0 { s_max } else { 0.0 };
-            strength[r.track] += s_max;
-            shear_k[r.track] += kk / t.points as f64;
             let track = r.track;
             let v = self.body().velocity_at_point(p).dot(along);
             let scale = belts[track].abs().max(v.abs()).max(SLIP_SPEED_FLOOR);
@@ -641,7 +665,7 @@ impl RigidCtl {
                 j.data.set_local_frame2(chassis_pose.inverse() * frame);
                 j.data.set_motor(JointAxis::LinX, 0.0, belts[track], stiffness, damping);
                 j.data.set_motor(JointAxis::LinY, 0.0, 0.0, stiffness, damping);
-                j.data.set_motor_max_force(JointAxis::LinX, s_max);
+                j.data.set_motor_max_force(JointAxis::LinX, s_max * drive_share[track]);
                 j.data.set_motor_max_force(JointAxis::LinY, s_max);
             }
         }
@@ -735,11 +759,11 @@ impl RigidCtl {
                 0.0
             };
             // The steady traction the dampers develop at this slip (for the info).
-            traction[k] = strength[k]
-                * janosi_hanamoto(s.clamp(-1.0, 1.0), t.contact_length_m, shear_k[k])
+            traction[k] = (strength[k] * janosi_hanamoto(s.clamp(-1.0, 1.0), t.contact_length_m, shear_k[k]))
+                .min(strength[k] * drive_share[k])
                 * s.signum();
         }
-        let limit = strength[0] + strength[1];
+        let limit = strength[0] * drive_share[0] + strength[1] * drive_share[1];
         self.on_blade = self.blade_net(failure, f);
         let force = (-self.on_blade).to_array();
         self.state = self.sense(slip, traction, limit, force);
