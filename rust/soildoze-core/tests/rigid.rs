@@ -786,6 +786,46 @@ fn on_a_cohesive_soil_a_slowly_raised_cross_slope_tips_it_within_10_percent_of_t
     assert!((a - tip).abs() < 0.1 * tip, "tipped at {} deg against {} deg", a.to_degrees(), tip.to_degrees());
 }
 
+#[test]
+#[ignore = "Measured defect, not fixed: it tips forward at 27.5 deg against the static limit of 34.6 deg (arms at 1 rad). Its front rollers lie at the middle of the last of 8 equal segments, 0.656 m from the middle, not 0.75 m (30.3 deg about them); spread end to end it tips at 33.9 deg, but then over a crest falling at 0.35 it nose-dives and tips over (issue 19)"]
+fn nose_down_with_the_arms_raised_it_tips_forward_within_10_percent_of_the_static_limit() {
+    // The same tilt table turned about the machine's y axis, nose down, on firm clay, the
+    // arms raised (their mass forward and up): it tips about the front of its tracks at
+    // atan((l / 2 - x) / h), x the centre of mass ahead of the tracks' middle and h its
+    // height above their ground line. What a machine leaning on a pile's far side does.
+    let dt = 1.0 / 60.0;
+    let mut w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
+    let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);
+    m.set_arms(&w, 1.0, 0.0);
+    for _ in 0..60 {
+        m.step(&mut w, &RELEASED);
+    }
+    let ahead = m.com()[0] - 8.0;
+    let tip = ((0.5 * m.config.tracks.contact_length_m - ahead) / m.com_height()).atan();
+    let rate = 0.5f64.to_radians();
+    let start = (tip.to_degrees() - 8.0).to_radians();
+    let mut found = None;
+    for i in 0..(40.0 / dt) as usize {
+        let a = start + rate * i as f64 * dt;
+        m.set_gravity([GRAVITY * a.sin(), 0.0, -GRAVITY * a.cos()]);
+        m.step(&mut w, &RELEASED);
+        finite(&m);
+        // Tipping: pitching nose down past the table by 10 degrees.
+        if m.state.chassis_pitch < -10f64.to_radians() {
+            found = Some(a);
+            break;
+        }
+    }
+    let a = found.expect("did not tip forward");
+    println!(
+        "tipped forward at {:.2} deg; static limit {:.2} deg (centre of mass {ahead:.3} m ahead, {:.3} m up)",
+        a.to_degrees(),
+        tip.to_degrees(),
+        m.com_height()
+    );
+    assert!((a - tip).abs() < 0.1 * tip, "tipped at {} deg against {} deg", a.to_degrees(), tip.to_degrees());
+}
+
 /// A rollout's bytes: states, velocities and the grid.
 fn rollout_bytes() -> String {
     let (mut w, mut m) = on_sand(1.0 / 60.0, 0.0, 0.0);
