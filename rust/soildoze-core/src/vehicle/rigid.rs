@@ -72,6 +72,10 @@ const PAD_HALF_M: [f64; 3] = [0.5, 0.5, 0.25];
 /// strength, is failure.
 const GRIP_SHEAR_K: f64 = 5.0;
 
+/// A roller this far above its pad holds no traction: the load share is a linear fit over
+/// the rollers and gives rollers in the air a share when the chassis pitches off the ground.
+const AIRBORNE_GAP_M: f64 = 0.02;
+
 /// Below this speed a track's slip is measured against it, m/s (as the quasi-static
 /// machine): a stopped belt's damper is stiff (beside its grip's spring).
 const SLIP_SPEED_FLOOR: f64 = 0.05;
@@ -280,7 +284,7 @@ impl RigidCtl {
         for track in 0..2 {
             let side = if track == 0 { 0.5 } else { -0.5 } * t.gauge_m;
             for j in 0..t.points {
-                let u = -0.5 * t.contact_length_m + (j as f64 + 0.5) * t.contact_length_m / t.points as f64;
+                let u = -0.5 * t.contact_length_m + j as f64 * t.contact_length_m / (t.points - 1) as f64;
                 let contact = DVec3::new(u, side, -com_h);
                 let tag = rollers.len() as u128 + 1;
                 let ball = ColliderBuilder::ball(ROLLER_RADIUS_M)
@@ -596,7 +600,8 @@ impl RigidCtl {
                 // (On its own contact's load, the cohesion held only under the rollers the
                 // solver happened to load: parked across stiff clay it slid at 35 deg, not
                 // tipped.) A roller off the ground holds nothing, its cohesion included.
-                let s_max = if r.share > 0.0 { area * c + r.share * tan } else { 0.0 };
+                let airborne = (p - ground).dot(n) > AIRBORNE_GAP_M;
+                let s_max = if r.share > 0.0 && !airborne { area * c + r.share * tan } else { 0.0 };
                 (p, ground, rot, s_max, kk)
             })
             .collect();
