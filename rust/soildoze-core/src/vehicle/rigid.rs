@@ -74,7 +74,7 @@ const GRIP_SHEAR_K: f64 = 5.0;
 
 /// A roller this far above its pad holds no traction: the load share is a linear fit over
 /// the rollers and gives rollers in the air a share when the chassis pitches off the ground.
-const AIRBORNE_GAP_M: f64 = 0.02;
+const AIRBORNE_GAP_M: f64 = 0.05;
 
 /// Below this speed a track's slip is measured against it, m/s (as the quasi-static
 /// machine): a stopped belt's damper is stiff (beside its grip's spring).
