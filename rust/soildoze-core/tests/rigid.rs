@@ -466,7 +466,7 @@ fn clay_cut(rate: f64, secs: f64) -> (Vec<[f64; 3]>, RigidCtl) {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: the stalled clay cut chatters (19.5 kN mean step-to-step change on 19.8 kN at 60 Hz); the FEE's move-down reaction tanh(C1 v_z) is an explicit damper of slope ~10 MN s/m at the heave velocity (issue 19; branch rigid3 tries it as a bounded hold)"]
+#[ignore = "Measured defect, not fixed: the stalled clay cut chatters (21.0 kN mean step-to-step change on 21.0 kN at 60 Hz); the FEE's move-down reaction tanh(C1 v_z) is an explicit damper of slope ~10 MN s/m at the heave velocity (issue 19; branch rigid3 tries it as a bounded hold)"]
 fn a_stalled_clay_cut_holds_a_steady_blade_force_at_60_and_240_hz() {
     // Measured before the fix at 240 Hz: the blade's force chattered with a period of three
     // steps between about 7 and 19 kN (the FEE's move-down reaction at the chassis' heave
@@ -483,7 +483,7 @@ fn a_stalled_clay_cut_holds_a_steady_blade_force_at_60_and_240_hz() {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: at 20 Hz the stalling cut still moves at 0.47 m/s in its last 0.5 s, against 0.03 m/s at 240 Hz (the explicit move-down reaction; issue 19)"]
+#[ignore = "Measured defect, not fixed: at 20 Hz the stalling cut still moves at 0.79 m/s in its last 0.5 s, against 0.03 m/s at 240 Hz (the explicit move-down reaction; issue 19)"]
 fn a_stalling_cut_has_the_same_outcome_at_20_and_240_hz() {
     let outcome = |rate: f64| {
         let (run, m) = clay_cut(rate, 2.0);
@@ -715,7 +715,6 @@ fn edge_world(dt: f64, x_edge: f64, drop: f64, slope: f64) -> SoilWorld {
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: the 0.3 m step settles, but over a crest falling at 0.35 the pitch rate keeps 0.90 rad/s peaks at 60 Hz (cause not established; issue 19)"]
 fn off_a_step_and_over_a_crest_the_pitch_oscillation_decays() {
     for (name, drop, slope) in [("0.3 m step", 0.3, 0.0), ("crest", 0.0, 0.35)] {
         for rate in [60.0, 240.0] {
@@ -747,11 +746,14 @@ fn off_a_step_and_over_a_crest_the_pitch_oscillation_decays() {
 }
 
 #[test]
-fn on_a_cohesive_soil_a_slowly_raised_cross_slope_tips_it_within_10_percent_of_the_static_limit() {
-    // Firm clay holds it (cohesion 30 kPa at its void ratio over the tracks' area), so it
-    // tips first: the static limit atan(gauge / 2 / h) from its centre of mass and gauge.
-    // (While the rollers' strength followed their own contact impulses, only the few the
-    // solver loaded held any cohesion, and it slid away at 35 deg.)
+fn on_a_cohesive_soil_a_slowly_raised_cross_slope_gives_way_within_10_percent_of_its_tipping_limit() {
+    // Firm clay (cohesion 30 kPa at its void ratio) holds both tracks' contact up to 63.6
+    // deg, so the machine gives way first at the static tipping limit atan(gauge / 2 / h).
+    // There its uphill track lifts, and a track in the air holds nothing: the downhill
+    // track alone, `A / 2 c + W cos(a) tan(phi)`, is less than the weight's pull down the
+    // slope, so it slides away as it starts to tip. Either way it goes at the tipping limit,
+    // not at the sliding limit. (While the rollers' strength followed their own contact
+    // impulses, only the few the solver loaded held any cohesion, and it slid at 35 deg.)
     let dt = 1.0 / 60.0;
     let mut w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
     let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);
@@ -760,8 +762,11 @@ fn on_a_cohesive_soil_a_slowly_raised_cross_slope_tips_it_within_10_percent_of_t
     let tip = (0.5 * t.gauge_m / m.com_height()).atan();
     let area = 2.0 * t.width_m * t.contact_length_m;
     let (_, soil) = w.soil_at(8.0, 0.0).unwrap();
-    let slide = sliding_angle(area, soil.cohesion, soil.friction_angle.tan(), m.mass() * GRAVITY);
-    assert!(tip < slide, "sliding ({slide}) before tipping ({tip}) on this clay");
+    let weight = m.mass() * GRAVITY;
+    let slide = sliding_angle(area, soil.cohesion, soil.friction_angle.tan(), weight);
+    assert!(tip < slide - 10f64.to_radians(), "sliding ({slide}) near tipping ({tip}) on this clay");
+    let downhill = 0.5 * area * soil.cohesion + weight * tip.cos() * soil.friction_angle.tan();
+    let slides_as_it_tips = downhill < weight * tip.sin();
     let rate = 0.5f64.to_radians();
     let start = 35f64.to_radians();
     let mut found = None;
@@ -770,24 +775,32 @@ fn on_a_cohesive_soil_a_slowly_raised_cross_slope_tips_it_within_10_percent_of_t
         m.set_gravity([0.0, -GRAVITY * a.sin(), -GRAVITY * a.cos()]);
         m.step(&mut w, &RELEASED);
         finite(&m);
-        // Tipping: rolling away downhill, past the slope by 10 degrees.
-        if m.state.chassis_roll.abs() > 10f64.to_radians() {
-            found = Some(a);
+        // Tipping: rolling away downhill, past the slope by 10 degrees; or sliding away.
+        let rolled = m.state.chassis_roll.abs() > 10f64.to_radians();
+        if rolled || (slides_as_it_tips && m.velocity()[1] < -0.1) {
+            found = Some((a, rolled));
             break;
         }
     }
-    let a = found.expect("did not tip by 65 deg");
+    let (a, rolled) = found.expect("did not give way by 65 deg");
     println!(
-        "tipped at {:.2} deg; static limit {:.2} deg (sliding {:.2})",
+        "{} at {:.2} deg; static tipping limit {:.2} deg (sliding {:.2}; the downhill track alone holds {:.1} kN of {:.1} there)",
+        if rolled { "tipped" } else { "slid as it tipped" },
         a.to_degrees(),
         tip.to_degrees(),
-        slide.to_degrees()
+        slide.to_degrees(),
+        downhill / 1e3,
+        weight * tip.sin() / 1e3
     );
-    assert!((a - tip).abs() < 0.1 * tip, "tipped at {} deg against {} deg", a.to_degrees(), tip.to_degrees());
+    assert!(
+        (a - tip).abs() < 0.1 * tip,
+        "gave way at {} deg against {} deg",
+        a.to_degrees(),
+        tip.to_degrees()
+    );
 }
 
 #[test]
-#[ignore = "Measured defect, not fixed: it tips forward at 27.5 deg against the static limit of 34.6 deg (arms at 1 rad). Its front rollers lie at the middle of the last of 8 equal segments, 0.656 m from the middle, not 0.75 m (30.3 deg about them); spread end to end it tips at 33.9 deg, but then over a crest falling at 0.35 it nose-dives and tips over (issue 19)"]
 fn nose_down_with_the_arms_raised_it_tips_forward_within_10_percent_of_the_static_limit() {
     // The same tilt table turned about the machine's y axis, nose down, on firm clay, the
     // arms raised (their mass forward and up): it tips about the front of its tracks at

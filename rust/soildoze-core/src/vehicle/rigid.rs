@@ -8,8 +8,10 @@
 //!   pitch rates and travel (no joints yet); a cylinder moving against a soil load whose
 //!   moment exceeds its torque stalls for the step (pressing down, no more than the
 //!   machine's weight holds about the rear of its tracks, as in the quasi-static machine);
-//! - each track is `tracks.points` rollers (balls on the chassis at its ground line), each
-//!   touching its own ground pad: a box placed each step at the grid's surface under the
+//! - each track is `tracks.points` rollers (balls on the chassis at its ground line, evenly
+//!   from one end of its contact length to the other: the end rollers are the edges it tips
+//!   about; at the middles of equal segments it tipped forward at 27.5 deg against a static
+//!   limit of 34.6), each touching its own ground pad: a box placed each step at the grid's surface under the
 //!   roller, turned to the grid's normal and lowered by the roller's Bekker sinkage. Only a
 //!   roller and its own pad collide (a contact-pair filter); no heightfield is built. The
 //!   pads are frictionless: they carry the normal load only. The sinkage follows (lagged)
@@ -24,8 +26,11 @@
 //!   track and zero across it, its force bound the roller's Mohr-Coulomb strength
 //!   `A c + N tan(phi)` (on its share of the last step's load, the elastic foundation's
 //!   linear distribution; along a driven track, scaled so that the track's total is no
-//!   more than its drive gives at its travel speed, [`drive_force`]), and its damping the Janosi-Hanamoto secant `S j(s) / (s v)` at
-//!   the last step's slip, so the steady traction at slip `s` is `S j(s)` and the solve
+//!   more than its drive gives at its travel speed, [`drive_force`]; none for a roller
+//!   over 5 cm above its pad, which the linear share would give a load when the chassis
+//!   pitches off the ground: over a crest such rollers held the rear up, and the machine
+//!   nose-dived), and its damping the Janosi-Hanamoto secant `S j(s) / (s v)` at the last
+//!   step's slip, so the steady traction at slip `s` is `S j(s)` and the solve
 //!   stays implicit at any step. A stopped belt lays no new track, so its rollers also hold
 //!   as springs on the soil's shear displacement since they gripped (Janosi-Hanamoto in
 //!   displacement, `S (1 - exp(-j / K))`, the secant as the stiffness): parked on a slope
@@ -42,7 +47,10 @@
 //!   never positive: it holds a stalled machine with at most `F`, resists an advancing one
 //!   with `F`, and does not pull a reversing one. The vertical part of `F` reaches the
 //!   chassis, including the reaction to lowering the blade into the soil (the motor's target
-//!   velocity cancels the arms' own motion of the edge).
+//!   velocity cancels the arms' own motion of the edge);
+//! - the bedrock holds the edge up as the blade's hold does, upward only (up to twice the
+//!   machine's weight): the chassis cannot drive the edge through it (the arms' own lowering
+//!   into it is refused).
 //!
 //! Not yet modelled: arms and blade as jointed bodies with relief-bounded cylinder motors;
 //! the soil's moment on the blade (the force acts at the edge); ruts left in the grid; the
@@ -74,6 +82,9 @@ const GRIP_SHEAR_K: f64 = 5.0;
 
 /// A roller this far above its pad holds no traction: the load share is a linear fit over
 /// the rollers and gives rollers in the air a share when the chassis pitches off the ground.
+/// (Where their sinkages differ, the rollers of a loaded machine stand a few cm off their
+/// pads: at 2 cm the nose-down tilt table's machine, `tests/rigid.rs`, gave way short of its
+/// forward tipping limit.)
 const AIRBORNE_GAP_M: f64 = 0.05;
 
 /// Below this speed a track's slip is measured against it, m/s (as the quasi-static
@@ -89,7 +100,15 @@ const SINKAGE_LAG_S: f64 = 0.2;
 /// machine held by a drawbar pull of 1.1 times its tracks' strength, its belts spinning, crept
 /// on at 0.065 m/s while its velocity read 0.02. Two iterations bring that to 0.004 m/s (four
 /// to 0.002) for 5-10 % more time per step (`cargo bench -p soildoze-core --bench ctl_step`).
-const PGS_ITERATIONS: usize = 2;
+/// Three, since the end rollers lie at the tracks' ends: with two, a clay cut the tracks
+/// cannot push crept on at 0.101 m/s at 60 Hz (0.086 with three, 0.023 at 240 Hz).
+const PGS_ITERATIONS: usize = 3;
+
+/// The edge this close above the bedrock is on it, m.
+const FLOOR_REACH_M: f64 = 0.01;
+
+/// The bedrock holds the edge up with up to this many times the machine's weight.
+const FLOOR_HOLD_WEIGHTS: f64 = 2.0;
 
 /// Damping of the blade's holding motor (acceleration-based, per second): large enough to
 /// make it a hard velocity constraint within its force bound.
@@ -218,6 +237,10 @@ pub struct RigidCtl {
     blade_joint: ImpulseJointHandle,
     /// The hold of a drawbar load ([`RigidCtl::step_with_drawbar`]).
     drawbar_joint: ImpulseJointHandle,
+    /// The bedrock's hold on the cutting edge.
+    floor_joint: ImpulseJointHandle,
+    /// The bedrock's bound this step, N (0 while the edge is above it).
+    floor_bound: f64,
     rollers: Vec<Roller>,
     gravity: DVec3,
     lift: f64,
@@ -329,12 +352,15 @@ impl RigidCtl {
         hold.set_motor_max_force(JointAxis::LinX, 0.0);
         let blade_joint = phys.joints.insert(anchor, chassis, hold, true);
         let drawbar_joint = phys.joints.insert(anchor, chassis, hold, true);
+        let floor_joint = phys.joints.insert(anchor, chassis, hold, true);
         let mut m = Self {
             config,
             phys,
             chassis,
             blade_joint,
             drawbar_joint,
+            floor_joint,
+            floor_bound: 0.0,
             rollers,
             gravity: DVec3::new(0.0, 0.0, -GRAVITY),
             lift: 0.0,
@@ -574,6 +600,22 @@ impl RigidCtl {
             j.data.set_motor(JointAxis::LinX, 0.0, 0.0, 0.0, HOLD_DAMPING);
             j.data.set_motor_max_force(JointAxis::LinX, 0.5 * drawbar);
         }
+        // The bedrock under the edge: once the edge reaches it, a hold as the blade's,
+        // upward only, stops the edge going down through it however the chassis moves
+        // (the arms' own lowering into it is refused above).
+        let rock = soil
+            .grid
+            .cell_at(edge.x, edge.y)
+            .map_or(f64::NEG_INFINITY, |(ix, iy)| soil.grid.bedrock()[soil.grid.index(ix, iy)]);
+        self.floor_bound =
+            if edge.z <= rock + FLOOR_REACH_M { FLOOR_HOLD_WEIGHTS * self.mass() * GRAVITY } else { 0.0 };
+        let frame_f = Pose::from_parts(edge, DQuat::from_rotation_arc(DVec3::X, DVec3::Z));
+        if let Some(j) = self.phys.joints.get_mut(self.floor_joint, true) {
+            j.data.set_local_frame1(frame_f);
+            j.data.set_local_frame2(chassis_pose.inverse() * frame_f);
+            j.data.set_motor(JointAxis::LinX, 0.0, -v_arms.z, 0.0, HOLD_DAMPING);
+            j.data.set_motor_max_force(JointAxis::LinX, 0.5 * self.floor_bound);
+        }
         // 4. The rollers' pads and traction dampers.
         let (origin, axes) = self.frame();
         let belts = [0, 1].map(|k| clamp(cmd.tracks[k]) * t.max_speed_m_s);
@@ -686,6 +728,9 @@ impl RigidCtl {
             if drawbar > 0.0 {
                 b.add_force_at_point(0.5 * drawbar * back, hitch, true);
             }
+            if self.floor_bound > 0.0 {
+                b.add_force_at_point(DVec3::Z * 0.5 * self.floor_bound, edge, true);
+            }
         }
         let p = &mut self.phys;
         p.params.dt = dt;
@@ -769,7 +814,7 @@ impl RigidCtl {
                 * s.signum();
         }
         let limit = strength[0] * drive_share[0] + strength[1] * drive_share[1];
-        self.on_blade = self.blade_net(failure, f);
+        self.on_blade = self.blade_net(failure, f) + DVec3::Z * self.floor_net();
         let force = (-self.on_blade).to_array();
         self.state = self.sense(slip, traction, limit, force);
         report
@@ -787,6 +832,20 @@ impl RigidCtl {
             failure * (0.5 + held.clamp(-0.5 * f, 0.5 * f) / f)
         } else {
             DVec3::ZERO
+        }
+    }
+
+    /// The bedrock's push up on the edge in the last step, N: the applied half plus what
+    /// its hold gave (as [`Self::blade_net`]).
+    fn floor_net(&self) -> f64 {
+        let substep = self.dt / self.phys.params.num_solver_iterations as f64;
+        let b = 0.5 * self.floor_bound;
+        let held =
+            self.phys.joints.get(self.floor_joint).map_or(0.0, |j| -j.data.motors[0].impulse / substep);
+        if b > 0.0 {
+            b + held.clamp(-b, b)
+        } else {
+            0.0
         }
     }
 
