@@ -88,10 +88,10 @@ class SoilDozeLevelEnv(SoilDozeEnv):
     | site    | (96,)    | mean surface minus target, m, over 1 m blocks of the site,  |
     |         |          | 12 x 8 row-major: ``site[8 i + j]`` over x in               |
     |         |          | ``[i, i + 1]``, y in ``[j - 4, j - 3]``                      |
-    | proprio | (16,)    | ``soildoze.SITE_PROPRIO_NAMES``: SoilDoze-v0's ten (speed   |
+    | proprio | (18,)    | ``soildoze.SITE_PROPRIO_NAMES``: SoilDoze-v0's ten (speed   |
     |         |          | over 1 m/s, forces along the heading), the heading's cosine |
     |         |          | and sine, the edge's place on the site (-1 to 1 along x and |
-    |         |          | y), the belt commands                                       |
+    |         |          | y), the belt commands, the chassis' pitch and roll (rad)    |
 
     ## Rewards
     ``reward_progress`` (the reduction of the site's volume error ``sum |h - target| dA``

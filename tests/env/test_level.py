@@ -33,6 +33,25 @@ def test_the_spaces_are_a_dict_of_maps_and_four_actions() -> None:
     assert info["rms_error_m"] > 0.05 and not info["leveled"]
 
 
+def test_the_proprioception_carries_the_chassis_attitude_on_a_cross_slope() -> None:
+    # Parked across ground rising to the left at 0.2 (11.3 deg), the rigid machine rolls
+    # with the ground (left side up, positive) and pitches little; the observation says
+    # what the info does, to float32.
+    env = gym.make(
+        "SoilDozeLevel-v0", **{"vehicle.dynamics": "rigid", "terrain.slope_y": 0.2}
+    )
+    obs, _ = env.reset(seed=0)
+    names = soildoze.SITE_PROPRIO_NAMES
+    for _ in range(20):
+        obs, *_, info = env.step(np.zeros(4, dtype=np.float32))
+    _, pitch, roll = info["chassis_yaw_pitch_roll_rad"]
+    p = obs["proprio"]
+    assert p[names.index("chassis_roll_rad")] == pytest.approx(roll, abs=1e-6)
+    assert p[names.index("chassis_pitch_rad")] == pytest.approx(pitch, abs=1e-6)
+    assert roll == pytest.approx(np.arctan(0.2), abs=np.radians(1.5))
+    assert abs(pitch) < np.radians(1.5)
+
+
 def test_a_wrong_action_is_refused_naming_its_shape_and_changes_nothing() -> None:
     env = gym.make("SoilDozeLevel-v0")
     env.reset(seed=1)

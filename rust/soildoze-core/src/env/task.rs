@@ -51,14 +51,22 @@ pub const PROPRIO_NAMES: [&str; PROPRIO_LEN] = [
 ];
 
 /// Length of a site task's proprioception: the lane's, then the machine's heading and
-/// place on the site and its belt commands.
-pub const SITE_PROPRIO_LEN: usize = PROPRIO_LEN + 6;
+/// place on the site, its belt commands and the chassis' pitch and roll.
+pub const SITE_PROPRIO_LEN: usize = PROPRIO_LEN + 8;
 
 /// A site task's proprioception, in order: the lane's, then these.
-const SITE_PROPRIO_MORE: [&str; SITE_PROPRIO_LEN - PROPRIO_LEN] =
-    ["heading_cos", "heading_sin", "site_x", "site_y", "belt_left", "belt_right"];
+const SITE_PROPRIO_MORE: [&str; SITE_PROPRIO_LEN - PROPRIO_LEN] = [
+    "heading_cos",
+    "heading_sin",
+    "site_x",
+    "site_y",
+    "belt_left",
+    "belt_right",
+    "chassis_pitch_rad",
+    "chassis_roll_rad",
+];
 
-/// A site task's proprioception, in order (the lane's [`PROPRIO_NAMES`], then six more).
+/// A site task's proprioception, in order (the lane's [`PROPRIO_NAMES`], then eight more).
 pub const SITE_PROPRIO_NAMES: [&str; SITE_PROPRIO_LEN] = {
     let mut out = [""; SITE_PROPRIO_LEN];
     let mut i = 0;
@@ -753,7 +761,9 @@ impl GradingTask {
     ///   over the drawbar pull), the soil's force along travel and up over the drawbar
     ///   pull, and the tracks' mean slip (0 on the point-mass carrier); on a site then the
     ///   heading's cosine and sine, the edge's place on the site (-1 to 1 from one side to
-    ///   the other, along x and y) and the belt commands; each clipped to +-[`MAP_CLIP_M`].
+    ///   the other, along x and y), the belt commands and the chassis' pitch and roll
+    ///   (rad: on a rigid machine, how near it is to tipping); each clipped to
+    ///   +-[`MAP_CLIP_M`].
     pub fn observe(&self, out: &mut [f64]) {
         let c = &self.config;
         let g = &self.world.grid;
@@ -813,6 +823,7 @@ impl GradingTask {
             let place = |v: f64, r: [f64; 2]| (2.0 * v - r[0] - r[1]) / (r[1] - r[0]);
             let belts = self.carrier.belts().unwrap_or([0.0; 2]);
             let scale = self.carrier.top_belt_speed() / c.speed_m_s;
+            let [chassis_pitch, chassis_roll] = self.carrier.attitude();
             let more = [
                 cy,
                 sy,
@@ -820,6 +831,8 @@ impl GradingTask {
                 place(edge[1], site.site_y_m),
                 belts[0] * scale,
                 belts[1] * scale,
+                chassis_pitch,
+                chassis_roll,
             ];
             for (k, v) in more.into_iter().enumerate() {
                 out[base + PROPRIO_LEN + k] = clip(v);

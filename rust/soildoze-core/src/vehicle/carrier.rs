@@ -47,6 +47,12 @@ pub trait Carrier: std::fmt::Debug + Send + Sync {
     /// The tracks' mean slip (0 without tracks).
     fn mean_slip(&self) -> f64;
 
+    /// The chassis' pitch (nose up positive) and roll (left side up positive), rad: 0
+    /// without a chassis.
+    fn attitude(&self) -> [f64; 2] {
+        [0.0; 2]
+    }
+
     /// Adds the carrier's own state to a step's info (nothing for the point mass).
     fn add_info(&self, info: &mut Info);
 

@@ -222,6 +222,11 @@ impl<M: TrackedMachine> Carrier for Loader<M> {
         0.5 * (self.ctl.state().slip[0] + self.ctl.state().slip[1])
     }
 
+    fn attitude(&self) -> [f64; 2] {
+        let c = self.ctl.state();
+        [c.chassis_pitch, c.chassis_roll]
+    }
+
     fn add_info(&self, info: &mut Info) {
         let c = self.ctl.state();
         info.floats("chassis_position_m", &c.position);
