@@ -11,8 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
+import soildoze
 from soildoze.research.report import Case, extreme_soil, run_case
 
 
@@ -52,3 +54,46 @@ def test_blade_faces_through_the_fee_singularity_stay_finite(angle_deg: float) -
     # With delta = 20 deg and phi ~ 36 deg, delta + rho + phi >= 180 deg once the face
     # leans forward past about 124 deg: the singular fallback carries those.
     check(run_case("face", 120, **{"blade.angle_deg": angle_deg}))
+
+
+def _graded(dynamics: str, rate: int, seed: int) -> tuple[float, bool]:
+    """The scripted grader's final RMS grade error (m) and whether it stalled, at ``rate`` Hz.
+
+    The agent acts at 15 Hz either way (``task.frame_skip`` scaled with the rate).
+    """
+    env = gym.make(
+        "SoilDoze-v0",
+        **{"vehicle.dynamics": dynamics, "dt_s": 1.0 / rate, "task.frame_skip": rate // 15},
+    )
+    obs, info = env.reset(seed=seed)
+    stalled = False
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(soildoze.grade_controller(obs))
+        stalled |= bool(info["stalled"])
+        done = terminated or truncated
+    return float(info["rms_error_m"]), stalled
+
+
+@pytest.mark.parametrize(
+    "dynamics",
+    [
+        "quasi_static",
+        pytest.param(
+            "rigid",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="measured defect (issue 19): seed 2 ends at 0.0161 m at 60 Hz against "
+                "0.0121 m at 240 Hz (25 %); seeds 0, 1, 3, 4 within 10 %",
+            ),
+        ),
+    ],
+)
+def test_the_scripted_grader_s_outcome_is_the_same_at_60_and_240_hz(dynamics: str) -> None:
+    # Issue 19's bar: the final RMS grade error within 15 % and the same stall outcome on
+    # seeds 0-4 at the default 60 Hz and at 240 Hz (the quasi-static machine: within 2 %).
+    for seed in range(5):
+        slow, slow_stall = _graded(dynamics, 60, seed)
+        fast, fast_stall = _graded(dynamics, 240, seed)
+        assert abs(slow / fast - 1.0) < 0.15, f"seed {seed}: {slow:.4f} m at 60 Hz, {fast:.4f}"
+        assert slow_stall == fast_stall, f"seed {seed}: stalled {slow_stall} at 60 Hz, {fast_stall}"
