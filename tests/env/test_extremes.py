@@ -83,8 +83,8 @@ def _graded(dynamics: str, rate: int, seed: int) -> tuple[float, bool]:
             "rigid",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="measured defect (issue 19): seed 2 ends at 0.0161 m at 60 Hz against "
-                "0.0121 m at 240 Hz (25 %); seeds 0, 1, 3, 4 within 10 %",
+                reason="measured defect (issue 19): seed 2 ends at 0.0162 m at 60 Hz against "
+                "0.0122 m at 240 Hz (33 %); seeds 0, 1, 3, 4 within 14 %",
             ),
         ),
     ],
