@@ -115,7 +115,7 @@ fn d_separation() -> f64 {
     0.5
 }
 fn d_frictionless_repose() -> f64 {
-    28.3
+    28.9
 }
 fn d_repose_friction_gain() -> f64 {
     1.31

@@ -19,8 +19,8 @@ impl Particles {
         let d02 = d0 * d0;
         let sep = self.config.max_separation_speed_m_s * h;
         let (pos, prev) = (&mut self.pos, &mut self.prev);
-        for (&(a, b), &[si, mu]) in self.pairs.iter().zip(&self.shares) {
-            let (i, j) = (a as usize, b as usize);
+        for &Pair { i, j, share: si, mu } in &self.pairs {
+            let (i, j) = (i as usize, j as usize);
             // The stabilising pass works on the start positions: it removes the overlaps
             // the step began with (moving the prediction alike), not the ones gravity's
             // prediction makes, which the later passes turn into contact velocities.

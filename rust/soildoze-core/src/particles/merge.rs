@@ -71,15 +71,11 @@ impl Particles {
             }
         }
         if gone.iter().any(|&g| g) {
-            let mut remap = std::mem::take(&mut self.scratch.remap);
-            remap.clear();
             let mut k = 0;
             for i in 0..n {
                 if gone[i] {
-                    remap.push(u32::MAX);
                     continue;
                 }
-                remap.push(k as u32);
                 self.pos[k] = self.pos[i];
                 self.prev[k] = self.prev[i];
                 self.vel[k] = self.vel[i];
@@ -96,8 +92,6 @@ impl Particles {
             self.material.truncate(k);
             self.rest.truncate(k);
             self.birth.truncate(k);
-            self.list.remove(&remap);
-            self.scratch.remap = remap;
         }
         self.scratch.gone = gone;
         changed

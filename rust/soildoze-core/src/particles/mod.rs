@@ -108,7 +108,7 @@ use crate::terrain::grid::{CellRect, Grid};
 use crate::tool::blade::{Blade, BladePose};
 use crate::tool::surcharge::Surcharge;
 use contacts::ground_plane;
-use neighbours::{CellGrid, NeighbourList};
+use neighbours::CellGrid;
 
 /// Packing fraction of the particles' random loose packing: a particle stands for
 /// `4/3 pi r^3 / PACKING` of bulk soil.
@@ -259,15 +259,9 @@ pub struct Particles {
     fed: Vec<bool>,
     slices: usize,
     spilled: f64,
-    /// The neighbour list (a Verlet list): every pair closer than the contact range plus
-    /// the skin at the positions `built`, valid while no particle has moved half the
-    /// skin from there.
-    list: NeighbourList,
-    /// Per substep, the listed pairs within the contact range.
-    pairs: Vec<(u32, u32)>,
-    /// Per pair, the first particle's share of a push (the mass scaling by height) and the
-    /// pair's contact friction.
-    shares: Vec<[f64; 2]>,
+    /// Per substep, the pairs within the contact range at the prediction, with the first
+    /// particle's share of a push (the mass scaling by height) and the pair's friction.
+    pairs: Vec<Pair>,
     /// Per substep, the particles near the blade's plate.
     near_blade: Vec<u32>,
     /// The mass scaling's logistic, tabulated ([`stack_table`]).
@@ -327,7 +321,8 @@ struct Scratch {
     u16: Vec<u16>,
     u64: Vec<u64>,
     gone: Vec<bool>,
-    remap: Vec<u32>,
+    cells: neighbours::Cells,
+    found: Vec<(u32, u32)>,
 }
 
 /// Mass scaling of stacked pairs: a pair one diameter apart in height shares a push
@@ -370,14 +365,16 @@ const Q_BINS: usize = 64;
 /// calibration was measured).
 const CONTACT_MARGIN: f64 = 0.1;
 
-/// The neighbour list's skin as a fraction of the radius: pairs up to `2 r (1 +
-/// CONTACT_MARGIN) + SKIN r` apart are listed, and the list holds until a particle has
-/// moved `SKIN r / 2` from where it was listed.
-const SKIN: f64 = 1.0;
-
-/// Particles added since the list was built (checked against it one by one) beyond this
-/// share of the listed count make the next substep rebuild it instead.
-const EXTRA_SHARE: usize = 8;
+/// A contact pair of a substep: particles `i < j` (indices into the sorted arrays), the
+/// share of a push `i` takes (the mass scaling by height, `j` takes the rest) and the
+/// pair's contact friction.
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    i: u32,
+    j: u32,
+    share: f64,
+    mu: f64,
+}
 impl Particles {
     /// An empty system for `slices` blade slices and the scene's materials.
     pub fn new(config: &ParticlesConfig, materials: &[SceneMaterial], slices: usize, rng: Rng) -> Self {
@@ -417,9 +414,7 @@ impl Particles {
             wedge_move: [0.0; 3],
             slices,
             spilled: 0.0,
-            list: NeighbourList::default(),
             pairs: Vec::new(),
-            shares: Vec::new(),
             near_blade: Vec::new(),
             stack_table: stack_table(),
             rng,
@@ -536,16 +531,11 @@ impl Particles {
                 self.pos[i][c] += v[c] * h;
             }
         }
-        // Neighbours of the predicted positions, from the list (the particles that moved
-        // half the skin listed again, or when too many did, the particles sorted by cell
-        // and the list built anew).
+        // The pairs of the predicted positions within the contact range, from the
+        // particles sorted by cell.
         let range = 2.0 * r * (1.0 + CONTACT_MARGIN);
-        let skin = SKIN * r;
-        if !self.list.refresh(&self.pos, skin, range + skin, EXTRA_SHARE) {
-            let cells = self.sort_by_cell(range + skin);
-            self.list.build(&self.pos, &self.scratch.sorted_keys, cells, range + skin);
-        }
-        self.active_pairs(range);
+        self.sort_by_cell(range);
+        self.contact_pairs_within(range);
         // Ground planes under the particles.
         self.ground.clear();
         for p in &self.pos {
@@ -654,50 +644,46 @@ impl Particles {
         }
     }
 
-    /// The listed pairs within `range` at the predicted positions, with their shares of
-    /// a push and contact friction.
+    /// The pairs within `range` at the predicted positions (`pos`, sorted by cells of
+    /// `range`, their keys in `scratch.sorted_keys`), with their shares of a push and
+    /// contact friction, in the neighbour search's fixed order.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    fn active_pairs(&mut self, range: f64) {
+    fn contact_pairs_within(&mut self, range: f64) {
         let d0 = 2.0 * self.config.radius_m;
-        let r2 = range * range;
         let to_table = STACK_STEPS as f64 / (2.0 * STACK_RANGE);
         let table = &self.stack_table;
+        let s = &mut self.scratch;
+        s.cells.of(&s.sorted_keys);
+        s.found.clear();
+        s.cells.pairs_within(&self.pos, range, &mut s.found);
+        let (prev, material, materials) = (&self.prev, &self.material, &self.materials);
         self.pairs.clear();
-        self.shares.clear();
-
-        for &(a, b) in &self.list.pairs {
+        self.pairs.extend(s.found.iter().map(|&(a, b)| {
             let (i, j) = (a as usize, b as usize);
-            let (p, q) = (&self.pos[i], &self.pos[j]);
-            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 {
-                continue;
-            }
-            self.pairs.push((a, b));
-            let dz = self.prev[i][2] - self.prev[j][2];
+            let dz = prev[i][2] - prev[j][2];
             let u = ((STACK_SCALE * dz / d0).clamp(-STACK_RANGE, STACK_RANGE) + STACK_RANGE) * to_table;
             let k = (u as usize).min(STACK_STEPS - 1);
             let share = table[k] + (table[k + 1] - table[k]) * (u - k as f64);
-            let (mi, mj) =
-                (&self.materials[self.material[i] as usize], &self.materials[self.material[j] as usize]);
-            self.shares.push([share, 0.5 * (mi.friction + mj.friction)]);
-        }
+            let mu =
+                0.5 * (materials[material[i] as usize].friction + materials[material[j] as usize].friction);
+            Pair { i: a, j: b, share, mu }
+        }));
     }
 
     /// Sorts the particles by the cell of size `cell` they are in (z, then y, then x; in
-    /// index order within a cell): neighbours lie near each other in memory, and a row of
-    /// cells is a run of the order (`neighbours`). Stable, so the order depends on the
-    /// positions and the previous order only. Leaves the sorted keys in
-    /// `scratch.sorted_keys`; returns the cells.
+    /// the previous order within a cell): neighbours lie near each other in memory, and a
+    /// row of cells is a run of the order (`neighbours`). Stable, so the order depends on
+    /// the positions and the previous order only. Leaves the sorted keys in
+    /// `scratch.sorted_keys`.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    fn sort_by_cell(&mut self, cell: f64) -> CellGrid {
+    fn sort_by_cell(&mut self, cell: f64) {
         let grid = CellGrid::covering(&self.pos, cell);
         let s = &mut self.scratch;
         s.keys.clear();
         s.keys.extend(self.pos.iter().enumerate().map(|(i, p)| (grid.key(p), i as u32)));
         s.sorted_keys.clear();
-        if !s.keys.windows(2).all(|w| w[0].0 <= w[1].0) {
-            // By key, then index: the stable order, without a stable sort's buffer.
-            s.keys.sort_unstable();
+        // By key, then index: the stable order, without a stable sort's buffer.
+        if neighbours::sort_keys(&mut s.keys) {
             s.perm.clear();
             s.perm.extend(s.keys.iter().map(|k| k.1));
             let perm = &s.perm;
@@ -710,7 +696,6 @@ impl Particles {
             permute(&mut self.birth, perm, &mut s.u64);
         }
         s.sorted_keys.extend(s.keys.iter().map(|k| k.0));
-        grid
     }
 
     /// The particles within reach of the blade's plate over the substep (from `b0` to

@@ -1,5 +1,5 @@
-//! The particles' neighbour search: cell lists over particles sorted by cell, and the
-//! neighbour list (a Verlet list) the solver keeps between substeps.
+//! The particles' neighbour search: cell lists over particles sorted by cell, rebuilt
+//! every substep.
 //!
 //! The particles are sorted by their cell of a uniform grid (z, then y, then x, so a row
 //! of cells along x is one run of the sorted order; `Particles::sort_by_cell`). The 13
@@ -9,12 +9,11 @@
 //! order, with no hashing, no allocation and no lookup that depends on anything but the
 //! positions and their order. The same inputs give the same pairs in the same order.
 //!
-//! [`NeighbourList`] lists every pair closer than the contact range plus a skin, once,
-//! and reused: two particles that come within the contact range are listed as long as
-//! neither has moved half the skin from where it was listed. A particle that has (or was
-//! added since) is listed again where it is, one by one, against the sorted cells and the
-//! other such particles; particles removed are dropped in place. When too many are listed
-//! one by one, the list is built anew. Its buffers are kept, so a step allocates nothing.
+//! The sort itself is an insertion sort on the cell keys: between substeps a particle
+//! changes cell rarely and moves a short way along the order, so re-sorting costs about
+//! one comparison per particle (a sort of `n log n` comparisons when the order is far
+//! from sorted, as after a pour). Either way the order is by key, then by the previous
+//! order: unique, so the algorithm does not change it.
 
 /// Bits of a cell index per axis in a key.
 const BITS: u32 = 21;
@@ -34,6 +33,18 @@ fn unkey(k: u64) -> [i64; 3] {
     [(k & m) as i64, ((k >> BITS) & m) as i64, (k >> (2 * BITS)) as i64]
 }
 
+/// `v.floor()` as an integer (saturating; NaN gives 0), without the libm call the
+/// baseline x86-64 target makes for `floor`.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v {
+        t - 1
+    } else {
+        t
+    }
+}
+
 /// A uniform grid of cells of a size over the particles' box: the cell key of a point.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CellGrid {
@@ -45,19 +56,19 @@ impl CellGrid {
     /// Cells of size `cell` (m) covering `pos` (one cell of margin below its lowest).
     pub fn covering(pos: &[[f64; 3]], cell: f64) -> Self {
         let inv = 1.0 / cell;
-        let mut lo = [i64::MAX; 3];
+        let mut lo = [f64::INFINITY; 3];
         for p in pos {
             for c in 0..3 {
-                lo[c] = lo[c].min((p[c] * inv).floor() as i64);
+                lo[c] = lo[c].min(p[c]);
             }
         }
-        Self { inv, lo: lo.map(|l| l.saturating_sub(1)) }
+        Self { inv, lo: lo.map(|l| floor_i64(l * inv).saturating_sub(1)) }
     }
 
     /// The cell indices of `p` (clamped to the grid).
     #[inline]
     fn cell(&self, p: &[f64; 3]) -> [i64; 3] {
-        std::array::from_fn(|c| ((p[c] * self.inv).floor() as i64 - self.lo[c]).clamp(0, MAX))
+        std::array::from_fn(|c| floor_i64(p[c] * self.inv).saturating_sub(self.lo[c]).clamp(0, MAX))
     }
 
     /// The cell key of `p`.
@@ -67,223 +78,109 @@ impl CellGrid {
     }
 }
 
-/// The solver's neighbour list (module docs).
-#[derive(Clone, Debug, Default)]
-pub struct NeighbourList {
-    /// The listed pairs (i, j), i < j: for the particles the list was built from, grouped
-    /// by i ascending; then the added ones' in the order they came.
-    pub pairs: Vec<(u32, u32)>,
-    /// Where each listed particle was when it was listed.
-    built: Vec<[f64; 3]>,
-    /// The cell keys of the first `sorted` particles (ascending).
-    keys: Vec<u64>,
-    grid: CellGrid,
-    /// Particles in the sorted cells (the first `sorted`) and listed in all (`listed`).
-    sorted: usize,
-    listed: usize,
-    valid: bool,
-    /// Per listed particle: listed one by one (added since the build, or moved half the
-    /// skin and listed again where it is) rather than by its sorted cell.
-    outside: Vec<bool>,
-    /// Those particles, ascending.
-    extras: Vec<u32>,
-    /// Per particle, listed again in this refresh (scratch).
-    relist: Vec<bool>,
-    moved: Vec<u32>,
-}
-
-impl NeighbourList {
-    /// Brings the list up to `pos`: the particles added since, and those that moved more
-    /// than `skin / 2` from where they were listed, are listed one by one where they are
-    /// now (pairs closer than `range`, the contact range plus the skin). Returns false,
-    /// changing nothing, when the list must be built anew instead: never built, particles
-    /// gone unannounced, or more than `sorted / share + 64` particles listed one by one.
-    #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    pub fn refresh(&mut self, pos: &[[f64; 3]], skin: f64, range: f64, share: usize) -> bool {
-        if !self.valid || pos.len() < self.listed {
-            return false;
+/// Sorts `keys` (cell key, index) by key, then by index, in place: by insertion while
+/// that costs at most `8 n + 64` moves, else by `sort_unstable` (the same order: the
+/// pairs are distinct). Returns false when `keys` was already sorted.
+pub fn sort_keys(keys: &mut [(u64, u32)]) -> bool {
+    let n = keys.len();
+    let mut budget = 8 * n + 64;
+    let mut moved = false;
+    for i in 1..n {
+        let x = keys[i];
+        if keys[i - 1] <= x {
+            continue;
         }
-        let lim = 0.25 * skin * skin;
-        self.moved.clear();
-        for (i, (p, q)) in pos[..self.listed].iter().zip(&self.built).enumerate() {
-            let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > lim {
-                self.moved.push(i as u32);
-            }
+        moved = true;
+        let mut j = i;
+        while j > 0 && keys[j - 1] > x {
+            keys[j] = keys[j - 1];
+            j -= 1;
         }
-        let added = pos.len() - self.listed;
-        let fresh = self.moved.iter().filter(|&&i| !self.outside[i as usize]).count();
-        if self.extras.len() + fresh + added > self.sorted / share + 64 {
-            return false;
-        }
-        if self.moved.is_empty() && added == 0 {
+        keys[j] = x;
+        let cost = i - j;
+        if cost >= budget {
+            keys.sort_unstable();
             return true;
         }
-        self.relist.clear();
-        self.relist.resize(pos.len(), false);
-        for &i in &self.moved {
-            self.relist[i as usize] = true;
-        }
-        if !self.moved.is_empty() {
-            let relist = &self.relist;
-            self.pairs.retain(|&(a, b)| !relist[a as usize] && !relist[b as usize]);
-        }
-        for &i in &self.moved {
-            let i = i as usize;
-            self.built[i] = pos[i];
-            if !self.outside[i] {
-                self.outside[i] = true;
-                self.extras.push(i as u32);
+        budget -= cost;
+    }
+    moved
+}
+
+/// The cells of particles sorted by cell ([`Cells::of`]): each distinct key and where its
+/// run of the order starts, then a sentinel (`u64::MAX`, n). Reused between substeps.
+#[derive(Clone, Debug, Default)]
+pub struct Cells {
+    cells: Vec<(u64, u32)>,
+}
+
+impl Cells {
+    /// The runs of `keys` (ascending).
+    pub fn of(&mut self, keys: &[u64]) {
+        self.cells.clear();
+        for (i, &k) in keys.iter().enumerate() {
+            if self.cells.last().map(|c| c.0) != Some(k) {
+                self.cells.push((k, i as u32));
             }
         }
-        for e in self.listed..pos.len() {
-            self.relist[e] = true;
-            self.built.push(pos[e]);
-            self.outside.push(true);
-            self.extras.push(e as u32);
-            self.moved.push(e as u32);
-        }
-        self.extras.sort_unstable();
-        self.listed = pos.len();
-        let r2 = range * range;
-        for m in 0..self.moved.len() {
-            let e = self.moved[m] as usize;
-            let p = self.built[e];
-            let close = |q: &[f64; 3]| {
-                let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2
-            };
-            let [x, y, z] = self.grid.cell(&p);
-            let keys = &self.keys[..self.sorted];
-            for dz in -1..=1 {
-                for dy in -1..=1 {
-                    let (yy, zz) = (y + dy, z + dz);
-                    if !(0..=MAX).contains(&yy) || !(0..=MAX).contains(&zz) {
-                        continue;
-                    }
-                    let (a, b) = (key([(x - 1).max(0), yy, zz]), key([(x + 1).min(MAX), yy, zz]));
-                    let from = keys.partition_point(|&k| k < a);
-                    let to = keys.partition_point(|&k| k <= b);
-                    for j in from..to {
-                        if !self.outside[j] && close(&self.built[j]) {
-                            self.pairs.push((j as u32, e as u32));
-                        }
-                    }
-                }
-            }
-            // The others listed one by one; a pair of two listed again now, once.
-            for &j in &self.extras {
-                let j = j as usize;
-                if j != e && (!self.relist[j] || j < e) && close(&self.built[j]) {
-                    self.pairs.push((j as u32, e as u32));
-                }
-            }
-        }
-        true
+        self.cells.push((u64::MAX, keys.len() as u32));
     }
 
-    /// Lists every pair of `pos` closer than `range` (the contact range plus the skin).
-    /// `pos` must be sorted by the cells of `grid` (cells of at least `range`), `keys`
-    /// their keys.
-    #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    pub fn build(&mut self, pos: &[[f64; 3]], keys: &[u64], grid: CellGrid, range: f64) {
-        debug_assert!(keys.windows(2).all(|w| w[0] <= w[1]));
+    /// Every pair (i, j), i < j, of `pos` closer than `range`, once, appended to `out` in
+    /// a fixed order (by cell, by i within it, then by the runs of cells). `pos` must be
+    /// sorted by cells of at least `range` whose runs these are.
+    pub fn pairs_within(&self, pos: &[[f64; 3]], range: f64, out: &mut Vec<(u32, u32)>) {
         let r2 = range * range;
-        let n = pos.len();
-        self.pairs.clear();
+        let cells = &self.cells;
+        let nc = cells.len() - 1;
         // Rows of the forward half shell besides the particle's own: (dy, dz).
         const ROWS: [(i64, i64); 4] = [(1, 0), (-1, 1), (0, 1), (1, 1)];
         let mut lo_ptr = [0usize; 4];
         let mut hi_ptr = [0usize; 4];
-        let mut own_hi = 0usize;
-        for i in 0..n {
-            let [x, y, z] = unkey(keys[i]);
-            let p = pos[i];
-            let visit = |j: usize, pairs: &mut Vec<(u32, u32)>| {
-                let q = &pos[j];
-                let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 {
-                    pairs.push((i as u32, j as u32));
-                }
-            };
-            // Its own cell past it and the next one along x.
-            let end = key([(x + 1).min(MAX), y, z]);
-            own_hi = own_hi.max(i + 1);
-            while own_hi < n && keys[own_hi] <= end {
-                own_hi += 1;
-            }
-            for j in i + 1..own_hi {
-                visit(j, &mut self.pairs);
-            }
+        let mut len = out.len();
+        for c in 0..nc {
+            let (k, s) = cells[c];
+            let e = cells[c + 1].1 as usize;
+            let [x, y, z] = unkey(k);
+            // Its own cell past each particle and the next one along x.
+            let own_end = if x < MAX && cells[c + 1].0 == k + 1 { cells[c + 2].1 as usize } else { e };
+            let mut runs = [(0usize, 0usize); 4];
             for (r, &(dy, dz)) in ROWS.iter().enumerate() {
                 let (yy, zz) = (y + dy, z + dz);
                 if !(0..=MAX).contains(&yy) || zz > MAX {
                     continue;
                 }
                 let (a, b) = (key([(x - 1).max(0), yy, zz]), key([(x + 1).min(MAX), yy, zz]));
-                while lo_ptr[r] < n && keys[lo_ptr[r]] < a {
-                    lo_ptr[r] += 1;
+                let mut lo = lo_ptr[r];
+                while cells[lo].0 < a {
+                    lo += 1;
                 }
-                hi_ptr[r] = hi_ptr[r].max(lo_ptr[r]);
-                while hi_ptr[r] < n && keys[hi_ptr[r]] <= b {
-                    hi_ptr[r] += 1;
+                let mut hi = hi_ptr[r].max(lo);
+                while cells[hi].0 <= b {
+                    hi += 1;
                 }
-                for j in lo_ptr[r]..hi_ptr[r] {
-                    visit(j, &mut self.pairs);
+                lo_ptr[r] = lo;
+                hi_ptr[r] = hi;
+                runs[r] = (cells[lo].1 as usize, cells[hi].1 as usize);
+            }
+            for i in s as usize..e {
+                let p = pos[i];
+                let own = (i + 1, own_end.max(i + 1));
+                for (from, to) in std::iter::once(own).chain(runs) {
+                    // Written unconditionally and kept when close: no branch to mispredict.
+                    if out.len() < len + (to - from) {
+                        out.resize(2 * (len + (to - from)) + 64, (0, 0));
+                    }
+                    for j in from..to {
+                        let q = &pos[j];
+                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                        out[len] = (i as u32, j as u32);
+                        len += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2);
+                    }
                 }
             }
         }
-        self.built.clear();
-        self.built.extend_from_slice(pos);
-        self.keys.clear();
-        self.keys.extend_from_slice(keys);
-        self.grid = grid;
-        self.sorted = n;
-        self.listed = n;
-        self.valid = true;
-        self.outside.clear();
-        self.outside.resize(n, false);
-        self.extras.clear();
-    }
-
-    /// Drops the removed particles (`remap[i] == u32::MAX`) and renumbers the others
-    /// (`remap[i]`, order kept), with the pairs they were in.
-    pub fn remove(&mut self, remap: &[u32]) {
-        if !self.valid {
-            return;
-        }
-        if remap.len() != self.listed {
-            self.valid = false;
-            return;
-        }
-        self.pairs.retain_mut(|(a, b)| {
-            let (ma, mb) = (remap[*a as usize], remap[*b as usize]);
-            *a = ma;
-            *b = mb;
-            ma != u32::MAX && mb != u32::MAX
-        });
-        let mut k = 0;
-        let mut s = 0;
-        for i in 0..self.listed {
-            if remap[i] != u32::MAX {
-                self.built[k] = self.built[i];
-                self.outside[k] = self.outside[i];
-                if i < self.sorted {
-                    self.keys[s] = self.keys[i];
-                    s += 1;
-                }
-                k += 1;
-            }
-        }
-        self.built.truncate(k);
-        self.outside.truncate(k);
-        self.extras.retain_mut(|e| {
-            *e = remap[*e as usize];
-            *e != u32::MAX
-        });
-        self.keys.truncate(s);
-        self.sorted = s;
-        self.listed = k;
+        out.truncate(len);
     }
 }
 
@@ -293,11 +190,12 @@ mod tests {
     use crate::rng::Rng;
 
     /// `pos` sorted by cell with their keys, as the particles sort themselves.
-    fn sorted(mut pos: Vec<[f64; 3]>, cell: f64) -> (Vec<[f64; 3]>, Vec<u64>, CellGrid) {
+    fn sorted(pos: Vec<[f64; 3]>, cell: f64) -> (Vec<[f64; 3]>, Vec<u64>) {
         let grid = CellGrid::covering(&pos, cell);
-        pos.sort_by_key(|p| grid.key(p));
-        let keys = pos.iter().map(|p| grid.key(p)).collect();
-        (pos, keys, grid)
+        let mut keys: Vec<(u64, u32)> =
+            pos.iter().enumerate().map(|(i, p)| (grid.key(p), i as u32)).collect();
+        sort_keys(&mut keys);
+        (keys.iter().map(|k| pos[k.1 as usize]).collect(), keys.iter().map(|k| k.0).collect())
     }
 
     fn brute(pos: &[[f64; 3]], range: f64) -> Vec<(u32, u32)> {
@@ -313,79 +211,56 @@ mod tests {
         out
     }
 
-    fn normalised(pairs: &[(u32, u32)]) -> Vec<(u32, u32)> {
-        let mut v: Vec<(u32, u32)> = pairs.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
-        v.sort_unstable();
-        v
-    }
-
     #[test]
     fn finds_exactly_the_brute_force_pairs_once() {
         let mut rng = Rng::new(1);
-        let pos: Vec<[f64; 3]> = (0..600)
-            .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-0.5, 0.5), rng.uniform(0.0, 0.4)])
-            .collect();
-        let range = 0.09;
-        let (pos, keys, grid) = sorted(pos, 0.1);
-        let mut list = NeighbourList::default();
-        list.build(&pos, &keys, grid, range);
-        let got = normalised(&list.pairs);
-        let mut dedup = got.clone();
-        dedup.dedup();
-        assert_eq!(got.len(), dedup.len(), "a pair was found twice");
-        let want = brute(&pos, range);
-        assert!(!want.is_empty());
-        assert_eq!(got, want);
+        for (cell, range) in [(0.1, 0.09), (0.1, 0.1), (0.05, 0.05)] {
+            let pos: Vec<[f64; 3]> = (0..600)
+                .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-0.5, 0.5), rng.uniform(0.0, 0.4)])
+                .collect();
+            let (pos, keys) = sorted(pos, cell);
+            let mut cells = Cells::default();
+            cells.of(&keys);
+            let mut got = Vec::new();
+            cells.pairs_within(&pos, range, &mut got);
+            assert!(got.iter().all(|&(i, j)| i < j));
+            got.sort_unstable();
+            let mut dedup = got.clone();
+            dedup.dedup();
+            assert_eq!(got.len(), dedup.len(), "a pair was found twice");
+            let want = brute(&pos, range);
+            assert!(!want.is_empty());
+            assert_eq!(got, want);
+        }
     }
 
     #[test]
-    fn added_and_removed_particles_keep_the_list_exact() {
-        let mut rng = Rng::new(2);
-        let mut pos: Vec<[f64; 3]> = (0..400)
-            .map(|_| [rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.3), rng.uniform(0.0, 0.3)])
-            .collect();
-        let range = 0.08;
-        let (p, keys, grid) = sorted(pos, 0.1);
-        pos = p;
-        let mut list = NeighbourList::default();
-        list.build(&pos, &keys, grid, range);
-        // 60 more, some outside the box the cells were built over.
-        for _ in 0..60 {
-            pos.push([rng.uniform(-0.8, 0.8), rng.uniform(-0.4, 0.4), rng.uniform(-0.1, 0.4)]);
-        }
-        assert!(list.refresh(&pos, 0.01, range, 4));
-        assert_eq!(normalised(&list.pairs), brute(&pos, range));
-        // Every third one leaves.
-        let mut remap = Vec::new();
-        let mut kept = Vec::new();
-        for (i, p) in pos.iter().enumerate() {
-            if i % 3 == 0 {
-                remap.push(u32::MAX);
-            } else {
-                remap.push(kept.len() as u32);
-                kept.push(*p);
+    fn insertion_and_full_sorts_give_the_same_order() {
+        let mut rng = Rng::new(3);
+        for n in [0, 1, 2, 50, 700] {
+            for shuffle in [0, 3, n] {
+                let mut keys: Vec<(u64, u32)> =
+                    (0..n).map(|i| ((rng.next_u64() % 40) / 4 * 4, i as u32)).collect();
+                keys.sort_unstable();
+                // A few (or all) moved to random keys.
+                for _ in 0..shuffle.min(n) {
+                    let i = (rng.next_u64() % n as u64) as usize;
+                    keys[i].0 = rng.next_u64() % 40;
+                }
+                let mut want = keys.clone();
+                want.sort_unstable();
+                let changed = want != keys;
+                assert_eq!(sort_keys(&mut keys), changed);
+                assert_eq!(keys, want);
             }
         }
-        list.remove(&remap);
-        assert_eq!(normalised(&list.pairs), brute(&kept, range));
-        kept.push([0.0, 0.0, 0.1]);
-        assert!(list.refresh(&kept, 0.01, range, 4));
-        assert_eq!(normalised(&list.pairs), brute(&kept, range));
-        // Particles moved by more than half the skin (some twice) are listed again.
-        for (k, i) in [5, 17, 40, 41, 300, 5, 17].into_iter().enumerate() {
-            kept[i][0] += 0.03 * (k as f64 - 3.0);
-            kept[i][2] += 0.01;
-            assert!(list.refresh(&kept, 0.01, range, 4));
-            let got = normalised(&list.pairs);
-            let mut dedup = got.clone();
-            dedup.dedup();
-            assert_eq!(got.len(), dedup.len(), "a pair was listed twice");
-            assert_eq!(got, brute(&kept, range), "after moving {i}");
+    }
+
+    #[test]
+    fn floor_matches_the_library_floor() {
+        for v in [-2.5, -2.0, -1e-300, -0.0, 0.0, 0.3, 1.0, 1.999_999_999, 7e15, -7e15] {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
         }
-        // Too many listed one by one: build anew.
-        for p in kept.iter_mut().take(200) {
-            p[1] += 0.02;
-        }
-        assert!(!list.refresh(&kept, 0.01, range, 4));
+        assert_eq!(floor_i64(f64::NAN), 0);
     }
 }
