@@ -38,25 +38,32 @@ fn run(scene: &Scene, warm: usize, measured: usize) -> (f64, f64) {
 }
 
 /// One env of `scene` (a task scene) stepped with uniform random actions for `steps` env
-/// steps, a new episode (seed + 1) whenever one ends or after 600 steps (the registered
-/// time limit); returns us per env step and the mean particle count.
-fn env_run(scene: &Scene, steps: usize) -> (f64, f64) {
+/// steps, as the Python env does it: each step also builds the info and the observation
+/// (what the binding's `Sim.step` returns), and a new episode (seed + 1) starts whenever
+/// one ends or after 600 steps (the registered time limit). Returns us per env step, the
+/// mean particle count and the episodes begun.
+fn env_run(scene: &Scene, steps: usize) -> (f64, f64, usize) {
     let mut rng = Rng::new(0);
     let mut seed = 0;
     let mut task = GradingTask::new(scene, seed, None).unwrap();
-    let (mut count, mut in_episode) = (0.0, 0);
+    let mut obs = vec![0.0; task.observation_len()];
+    let (mut count, mut in_episode, mut keys) = (0.0, 0, 0);
     let t0 = Instant::now();
     for _ in 0..steps {
         let info = task.step([rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)]);
+        keys += task.info().entries().len();
+        task.observe(&mut obs);
         count += task.world.particles.as_ref().map_or(0, |p| p.len()) as f64;
         in_episode += 1;
         if info.terminated || in_episode == 600 {
             seed += 1;
-            task = GradingTask::new(scene, seed, None).unwrap();
+            task.reset(seed);
             in_episode = 0;
         }
     }
-    (t0.elapsed().as_secs_f64() * 1e6 / steps as f64, count / steps as f64)
+    let t = t0.elapsed().as_secs_f64() * 1e6 / steps as f64;
+    assert!(keys > 0 && obs.iter().all(|v| v.is_finite()));
+    (t, count / steps as f64, seed as usize + 1)
 }
 
 fn main() {
@@ -64,13 +71,16 @@ fn main() {
     if !std::env::args().any(|a| a == "--env") {
         blade_runs();
     }
-    let steps = 3000;
-    let (t_env, _) = env_run(&Scene::load("soildoze_v0", &[]).unwrap(), steps);
-    let (t_part, n) = env_run(&Scene::load("soildoze_particles_v0", &[]).unwrap(), steps);
+    // About 40 episodes: the particles' cost differs tenfold from episode to episode (0 to
+    // 300 particles), and 3,000 steps (10 episodes) gave 62 particles on average where
+    // 12,000 give about 100, as the Python env's random seeds do.
+    let steps = 12_000;
+    let (t_env, _, _) = env_run(&Scene::load("soildoze_v0", &[]).unwrap(), steps);
+    let (t_part, n, episodes) = env_run(&Scene::load("soildoze_particles_v0", &[]).unwrap(), steps);
     println!(
         "SoilDoze-v0, random actions: {t_env:.1} us per env step; SoilDozeParticles-v0: {t_part:.1} us \
-         ({n:.0} particles on average, {:.2}x SoilDoze-v0's time; {:.2} us per particle per physics \
-         step beyond SoilDoze-v0's)",
+         ({episodes} episodes, {n:.0} particles on average, {:.2}x SoilDoze-v0's time; {:.2} us per \
+         particle per physics step beyond SoilDoze-v0's)",
         t_part / t_env,
         (t_part - t_env) / 4.0 / n
     );
@@ -84,7 +94,7 @@ fn main() {
                 ("particles.iterations".to_owned(), OverrideValue::Int(iters)),
             ];
             let scene = Scene::load("soildoze_particles_v0", &ov).unwrap();
-            let (t, n) = env_run(&scene, steps);
+            let (t, n, _) = env_run(&scene, steps);
             println!(
                 "  r {r} m, {subs} substeps x {iters} passes: {t:.1} us ({n:.0} particles, {:.2}x SoilDoze-v0)",
                 t / t_env

@@ -677,7 +677,7 @@ impl Particles {
     /// `scratch.sorted_keys`.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
     fn sort_by_cell(&mut self, cell: f64) {
-        let grid = CellGrid::covering(&self.pos, cell);
+        let grid = CellGrid::new(cell);
         let s = &mut self.scratch;
         s.keys.clear();
         s.keys.extend(self.pos.iter().enumerate().map(|(i, p)| (grid.key(p), i as u32)));

@@ -45,30 +45,26 @@ fn floor_i64(v: f64) -> i64 {
     }
 }
 
-/// A uniform grid of cells of a size over the particles' box: the cell key of a point.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// A uniform lattice of cells of a size, fixed in the world (cell boundaries at whole
+/// multiples of the size, so a particle's cell changes only when it crosses one): the
+/// cell key of a point. Indices run 2^20 cells either side of the origin (161 km at the
+/// task's 0.154 m); beyond, they clamp to the last cell, which stays correct (the pairs
+/// are checked by distance), only slower.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CellGrid {
     inv: f64,
-    lo: [i64; 3],
 }
 
 impl CellGrid {
-    /// Cells of size `cell` (m) covering `pos` (one cell of margin below its lowest).
-    pub fn covering(pos: &[[f64; 3]], cell: f64) -> Self {
-        let inv = 1.0 / cell;
-        let mut lo = [f64::INFINITY; 3];
-        for p in pos {
-            for c in 0..3 {
-                lo[c] = lo[c].min(p[c]);
-            }
-        }
-        Self { inv, lo: lo.map(|l| floor_i64(l * inv).saturating_sub(1)) }
+    /// Cells of size `cell`, m.
+    pub fn new(cell: f64) -> Self {
+        Self { inv: 1.0 / cell }
     }
 
     /// The cell indices of `p` (clamped to the grid).
     #[inline]
     fn cell(&self, p: &[f64; 3]) -> [i64; 3] {
-        std::array::from_fn(|c| floor_i64(p[c] * self.inv).saturating_sub(self.lo[c]).clamp(0, MAX))
+        std::array::from_fn(|c| floor_i64(p[c] * self.inv).saturating_add(1 << (BITS - 1)).clamp(0, MAX))
     }
 
     /// The cell key of `p`.
@@ -191,7 +187,7 @@ mod tests {
 
     /// `pos` sorted by cell with their keys, as the particles sort themselves.
     fn sorted(pos: Vec<[f64; 3]>, cell: f64) -> (Vec<[f64; 3]>, Vec<u64>) {
-        let grid = CellGrid::covering(&pos, cell);
+        let grid = CellGrid::new(cell);
         let mut keys: Vec<(u64, u32)> =
             pos.iter().enumerate().map(|(i, p)| (grid.key(p), i as u32)).collect();
         sort_keys(&mut keys);
