@@ -323,6 +323,11 @@ struct Scratch {
     gone: Vec<bool>,
     cells: neighbours::Cells,
     found: Vec<(u32, u32)>,
+    /// Per particle, the wave after its last pair's (`contact_pairs_within`).
+    next_wave: Vec<u32>,
+    /// Pairs per wave, then where each wave starts.
+    waves: Vec<u32>,
+    unsorted: Vec<(u32, Pair)>,
 }
 
 /// Mass scaling of stacked pairs: a pair one diameter apart in height shares a push
@@ -657,17 +662,47 @@ impl Particles {
         s.found.clear();
         s.cells.pairs_within(&self.pos, range, &mut s.found);
         let (prev, material, materials) = (&self.prev, &self.material, &self.materials);
-        self.pairs.clear();
-        self.pairs.extend(s.found.iter().map(|&(a, b)| {
+        // Each pair's wave: the first after every earlier pair of either particle's. Pairs
+        // of a wave share no particle, so solving the waves in turn, each in the search's
+        // order, gives the passes the same results bit for bit as the search's order
+        // (a pair's correction moves only its own two particles), with no chain of
+        // dependent pairs for the processor to wait on.
+        let n = self.pos.len();
+        s.next_wave.clear();
+        s.next_wave.resize(n, 0);
+        s.waves.clear();
+        s.unsorted.clear();
+        for &(a, b) in &s.found {
             let (i, j) = (a as usize, b as usize);
+            let w = s.next_wave[i].max(s.next_wave[j]);
+            s.next_wave[i] = w + 1;
+            s.next_wave[j] = w + 1;
+            if s.waves.len() <= w as usize {
+                s.waves.push(0);
+            }
+            s.waves[w as usize] += 1;
             let dz = prev[i][2] - prev[j][2];
             let u = ((STACK_SCALE * dz / d0).clamp(-STACK_RANGE, STACK_RANGE) + STACK_RANGE) * to_table;
             let k = (u as usize).min(STACK_STEPS - 1);
             let share = table[k] + (table[k + 1] - table[k]) * (u - k as f64);
             let mu =
                 0.5 * (materials[material[i] as usize].friction + materials[material[j] as usize].friction);
-            Pair { i: a, j: b, share, mu }
-        }));
+            s.unsorted.push((w, Pair { i: a, j: b, share, mu }));
+        }
+        // Stable counting sort by wave.
+        let mut start = 0;
+        for c in s.waves.iter_mut() {
+            let k = *c;
+            *c = start;
+            start += k;
+        }
+        self.pairs.clear();
+        self.pairs.resize(s.unsorted.len(), Pair { i: 0, j: 0, share: 0.0, mu: 0.0 });
+        for &(w, pair) in &s.unsorted {
+            let at = &mut s.waves[w as usize];
+            self.pairs[*at as usize] = pair;
+            *at += 1;
+        }
     }
 
     /// Sorts the particles by the cell of size `cell` they are in (z, then y, then x; in

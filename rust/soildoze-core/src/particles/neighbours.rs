@@ -134,6 +134,7 @@ impl Cells {
         let mut lo_ptr = [0usize; 4];
         let mut hi_ptr = [0usize; 4];
         let mut len = out.len();
+        let mut buf = std::mem::take(out);
         for c in 0..nc {
             let (k, s) = cells[c];
             let e = cells[c + 1].1 as usize;
@@ -159,25 +160,45 @@ impl Cells {
                 hi_ptr[r] = hi;
                 runs[r] = (cells[lo].1 as usize, cells[hi].1 as usize);
             }
+            // Room for every candidate of the cell's particles: written unconditionally
+            // and kept when close, so no branch to mispredict.
+            let per = (own_end - s as usize) + runs.iter().map(|&(f, t)| t - f).sum::<usize>();
+            let need = len + (e - s as usize) * per;
+            if buf.len() < need {
+                buf.resize(2 * need + 64, (0, 0));
+            }
             for i in s as usize..e {
                 let p = pos[i];
-                let own = (i + 1, own_end.max(i + 1));
-                for (from, to) in std::iter::once(own).chain(runs) {
-                    // Written unconditionally and kept when close: no branch to mispredict.
-                    if out.len() < len + (to - from) {
-                        out.resize(2 * (len + (to - from)) + 64, (0, 0));
-                    }
-                    for j in from..to {
-                        let q = &pos[j];
-                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                        out[len] = (i as u32, j as u32);
-                        len += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2);
-                    }
+                let a = i as u32;
+                len = keep_close(&mut buf, len, a, i + 1, &pos[i + 1..own_end], p, r2);
+                for &(from, to) in &runs {
+                    len = keep_close(&mut buf, len, a, from, &pos[from..to], p, r2);
                 }
             }
         }
-        out.truncate(len);
+        buf.truncate(len);
+        *out = buf;
     }
+}
+
+/// Writes (a, first + k) for every `cand[k]` closer to `p` than `sqrt(r2)` into `buf` from
+/// `len` on (`buf` must have room for all of them); returns the new length.
+#[inline(always)]
+fn keep_close(
+    buf: &mut [(u32, u32)],
+    mut len: usize,
+    a: u32,
+    first: usize,
+    cand: &[[f64; 3]],
+    p: [f64; 3],
+    r2: f64,
+) -> usize {
+    for (k, q) in cand.iter().enumerate() {
+        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+        buf[len] = (a, (first + k) as u32);
+        len += usize::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2);
+    }
+    len
 }
 
 #[cfg(test)]
