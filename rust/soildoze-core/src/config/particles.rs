@@ -58,14 +58,17 @@ pub struct ParticlesConfig {
     /// a poured pile stands at `theta`, `tan(theta) = tan(frictionless_repose_deg) +
     /// repose_friction_gain * mu`; the pairs' friction is that relation inverted at the
     /// soil's angle of repose (module docs of `particles`). Measured with
-    /// `tests/particles.rs`' pour (piles of 3,000, 12 seeds per friction): 28.3 deg at
-    /// 0.07 m, 1 x 1 (27.1 at 25 mm, 2 x 2, 4 seeds).
+    /// `tests/particles.rs`' pour (piles of 3,000, 12 seeds per friction): 28.9 deg at
+    /// 0.07 m, 1 x 1, with the contacts in the order of the search that finds them each
+    /// substep (28.3 in the former neighbour list's order; 27.1 at 25 mm, 2 x 2, 4 seeds,
+    /// in that order).
     #[serde(default = "d_frictionless_repose")]
     pub frictionless_repose_deg: f64,
     /// How fast a poured pile's `tan(theta)` rises with the pairs' contact friction
     /// (`frictionless_repose_deg`). Measured: 1.31 (least squares over friction 0 to 0.25
-    /// in steps of 0.05, the means of 12 pours each within 1.2 deg of the line; at 25 mm,
-    /// 2 x 2 friction 0.12 and 0.2 within 0.4 deg of it).
+    /// in steps of 0.05, the means of 12 pours each within 1.0 deg of the line; 1.31 in the
+    /// former neighbour list's order too, within 1.2 deg; at 25 mm, 2 x 2 friction 0.12
+    /// and 0.2 within 0.4 deg of it in that order).
     #[serde(default = "d_repose_friction_gain")]
     pub repose_friction_gain: f64,
     /// Contact friction of a particle on the grid is this times tan(phi) at the loose void

@@ -10,13 +10,15 @@
 //! The solver is position based (Macklin et al. 2014, "Unified particle physics"; Holz
 //! 2014, "Parallel Particles"): per substep, gravity and a prediction, two stabilising
 //! passes that remove overlaps without adding velocity, then Gauss-Seidel passes over the
-//! contacts (particle pairs from a neighbour list over the particles sorted by cell,
+//! contacts (particle pairs found anew each substep over the particles sorted by cell,
 //! `neighbours`; the grid as a local plane under each particle; the blade as a moving
 //! box), each with Coulomb friction on the substep's relative displacement; velocities are
 //! the positions' differences. Every loop runs in a fixed order (the particles' and the
-//! list's, which depend on the positions and the previous order only), so the same inputs
-//! give the same bits; a step allocates nothing once its buffers have grown (but to cull
-//! at the particle limit). Cost is linear in the number of particles.
+//! search's, which depend on the positions and the previous order only), so the same
+//! inputs give the same bits; the pairs are solved in waves that share no particle, which
+//! gives the search's order's results bit for bit without a chain of dependent pairs. A
+//! step allocates nothing once its buffers have grown (but to cull at the particle limit).
+//! Cost is linear in the number of particles.
 //!
 //! Two-way with the blade: each blade contact's correction of a substep, times the
 //! particle's mass over the substep, is the impulse the blade gives that particle (the
@@ -33,8 +35,8 @@
 //! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
-//! resists with: a blade skimming 5.1 kN of 25 mm sand particles (2 x 2) feels 0.28
-//! tan(phi) W, and 0.43 at the task's 0.07 m, 1 x 1 (`tests/particles.rs`; with the pairs'
+//! resists with: a blade skimming 5.1 kN of 25 mm sand particles (2 x 2) feels 0.27
+//! tan(phi) W, and 0.44 at the task's 0.07 m, 1 x 1 (`tests/particles.rs`; with the pairs'
 //! friction on the grid too it was 0.29 at the task's settings, CHANGELOG.md). The grid's
 //! friction barely moves poured piles (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg
 //! under the pairs' former friction). Over a slice's FEE wedge
@@ -53,11 +55,13 @@
 //! 1 substep x 1 pass; `tests/particles.rs`' `pour`), 6 to 12 seeds each:
 //!
 //! - Cohesionless, the flank rises with the pairs' friction `mu` as `tan(theta) =
-//!   tan(28.3 deg) + 1.31 mu` (`frictionless_repose_deg`, `repose_friction_gain`; fitted
-//!   to 28.1, 30.9, 33.5, 37.5, 38.7, 40.4 deg at mu 0 to 0.25 in steps of 0.05, 12 seeds
-//!   from 100 each; at 25 mm, 2 x 2, 27.1, 34.9, 39.1 at mu 0, 0.12, 0.2):
-//!   frictionless particles stand at 28 deg by their packing alone. The line holds to
-//!   a degree up to mu 0.25; beyond it bends down (42.7 deg at 0.3, 48.5 at 0.5).
+//!   tan(28.9 deg) + 1.31 mu` (`frictionless_repose_deg`, `repose_friction_gain`; fitted
+//!   to 28.8, 31.5, 34.0, 37.8, 39.4, 40.8 deg at mu 0 to 0.25 in steps of 0.05, 12 seeds
+//!   from 100 each, with the contacts in the order of the search that finds them anew
+//!   each substep; 28.3 deg, and 28.1 to 40.4, in the former neighbour list's order; at
+//!   25 mm, 2 x 2, 27.1, 34.9, 39.1 at mu 0, 0.12, 0.2 in that order): frictionless
+//!   particles stand at 29 deg by their packing alone. The line holds to a degree up to
+//!   mu 0.25; beyond it bends down (42.7 deg at 0.3, 48.5 at 0.5, the former order).
 //! - The pairs' former friction, 0.2 tan(phi_loose), squeezed the presets' loose phi
 //!   (18 to 36 deg) into mu 0.065 to 0.145, piles at 32.9 to 36.5 deg: sand 35.5 against
 //!   its 33, gravel 36.5 against 38, loam and clay without cohesion 34.2 and 32.9 against
@@ -77,10 +81,11 @@
 //!   weight, wherever it is on the flank.
 //!
 //! So the pairs carry the repose as friction, the relation above inverted at `alpha`
-//! ([`pair_friction`]: sand 0.085, loam 0.144, gravel 0.185, clay 0.229), and no cohesion,
+//! ([`pair_friction`]: sand 0.074, loam 0.133, gravel 0.175, clay 0.219), and no cohesion,
 //! the same for every heap height as the grid's disturbed soil (erosion's repose rule).
 //! Measured at the task's settings, 24 seeds (9 to 20, 200 to 211): sand 33.2, gravel
-//! 38.2, loam 36.2, clay 39.5 deg (repose 33, 38, 36, 40), single pours within 3.2 deg.
+//! 38.9, loam 35.9, clay 39.9 deg (repose 33, 38, 36, 40; sd 1.2 to 1.5 deg a pour),
+//! single pours within 3.6 deg.
 //! Departure: a heap of loose soil with its `c_d` stands steeper than `alpha` below
 //! 1.3 m and shallower above; these heaps stand at `alpha` at any height, and
 //! cohesive particles do not clump. Cohesion stays where the soil is intact: the grid's
