@@ -332,6 +332,7 @@ struct Scratch {
     next_wave: Vec<u32>,
     /// Pairs per wave, then where each wave starts.
     waves: Vec<u32>,
+    /// The pairs with their waves, in the search's order.
     unsorted: Vec<(u32, Pair)>,
 }
 
@@ -385,6 +386,7 @@ struct Pair {
     share: f64,
     mu: f64,
 }
+
 impl Particles {
     /// An empty system for `slices` blade slices and the scene's materials.
     pub fn new(config: &ParticlesConfig, materials: &[SceneMaterial], slices: usize, rng: Rng) -> Self {
