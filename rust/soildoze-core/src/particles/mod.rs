@@ -10,13 +10,15 @@
 //! The solver is position based (Macklin et al. 2014, "Unified particle physics"; Holz
 //! 2014, "Parallel Particles"): per substep, gravity and a prediction, two stabilising
 //! passes that remove overlaps without adding velocity, then Gauss-Seidel passes over the
-//! contacts (particle pairs from a neighbour list over the particles sorted by cell,
+//! contacts (particle pairs found anew each substep over the particles sorted by cell,
 //! `neighbours`; the grid as a local plane under each particle; the blade as a moving
 //! box), each with Coulomb friction on the substep's relative displacement; velocities are
 //! the positions' differences. Every loop runs in a fixed order (the particles' and the
-//! list's, which depend on the positions and the previous order only), so the same inputs
-//! give the same bits; a step allocates nothing once its buffers have grown (but to cull
-//! at the particle limit). Cost is linear in the number of particles.
+//! search's, which depend on the positions and the previous order only), so the same
+//! inputs give the same bits; the pairs are solved in waves that share no particle, which
+//! gives the search's order's results bit for bit without a chain of dependent pairs. A
+//! step allocates nothing once its buffers have grown (but to cull at the particle limit).
+//! Cost is linear in the number of particles.
 //!
 //! Two-way with the blade: each blade contact's correction of a substep, times the
 //! particle's mass over the substep, is the impulse the blade gives that particle (the
@@ -33,8 +35,8 @@
 //! shears soil on soil, and its smooth bilinear surface has no grains to interlock with
 //! (the pairs' geometry interlocks, so they need less). The particle-grid and
 //! particle-blade contacts, not the pairs, decide what a heap shoved along the ground
-//! resists with: a blade skimming 5.1 kN of 25 mm sand particles (2 x 2) feels 0.28
-//! tan(phi) W, and 0.43 at the task's 0.07 m, 1 x 1 (`tests/particles.rs`; with the pairs'
+//! resists with: a blade skimming 5.1 kN of 25 mm sand particles (2 x 2) feels 0.27
+//! tan(phi) W, and 0.44 at the task's 0.07 m, 1 x 1 (`tests/particles.rs`; with the pairs'
 //! friction on the grid too it was 0.29 at the task's settings, CHANGELOG.md). The grid's
 //! friction barely moves poured piles (8 seeds: sand 34.9 to 35.7, gravel 36.6 to 36.5 deg
 //! under the pairs' former friction). Over a slice's FEE wedge
@@ -53,11 +55,13 @@
 //! 1 substep x 1 pass; `tests/particles.rs`' `pour`), 6 to 12 seeds each:
 //!
 //! - Cohesionless, the flank rises with the pairs' friction `mu` as `tan(theta) =
-//!   tan(28.3 deg) + 1.31 mu` (`frictionless_repose_deg`, `repose_friction_gain`; fitted
-//!   to 28.1, 30.9, 33.5, 37.5, 38.7, 40.4 deg at mu 0 to 0.25 in steps of 0.05, 12 seeds
-//!   from 100 each; at 25 mm, 2 x 2, 27.1, 34.9, 39.1 at mu 0, 0.12, 0.2):
-//!   frictionless particles stand at 28 deg by their packing alone. The line holds to
-//!   a degree up to mu 0.25; beyond it bends down (42.7 deg at 0.3, 48.5 at 0.5).
+//!   tan(28.9 deg) + 1.31 mu` (`frictionless_repose_deg`, `repose_friction_gain`; fitted
+//!   to 28.8, 31.5, 34.0, 37.8, 39.4, 40.8 deg at mu 0 to 0.25 in steps of 0.05, 12 seeds
+//!   from 100 each, with the contacts in the order of the search that finds them anew
+//!   each substep; 28.3 deg, and 28.1 to 40.4, in the former neighbour list's order; at
+//!   25 mm, 2 x 2, 27.1, 34.9, 39.1 at mu 0, 0.12, 0.2 in that order): frictionless
+//!   particles stand at 29 deg by their packing alone. The line holds to a degree up to
+//!   mu 0.25; beyond it bends down (42.7 deg at 0.3, 48.5 at 0.5, the former order).
 //! - The pairs' former friction, 0.2 tan(phi_loose), squeezed the presets' loose phi
 //!   (18 to 36 deg) into mu 0.065 to 0.145, piles at 32.9 to 36.5 deg: sand 35.5 against
 //!   its 33, gravel 36.5 against 38, loam and clay without cohesion 34.2 and 32.9 against
@@ -77,10 +81,11 @@
 //!   weight, wherever it is on the flank.
 //!
 //! So the pairs carry the repose as friction, the relation above inverted at `alpha`
-//! ([`pair_friction`]: sand 0.085, loam 0.144, gravel 0.185, clay 0.229), and no cohesion,
+//! ([`pair_friction`]: sand 0.074, loam 0.133, gravel 0.175, clay 0.219), and no cohesion,
 //! the same for every heap height as the grid's disturbed soil (erosion's repose rule).
 //! Measured at the task's settings, 24 seeds (9 to 20, 200 to 211): sand 33.2, gravel
-//! 38.2, loam 36.2, clay 39.5 deg (repose 33, 38, 36, 40), single pours within 3.2 deg.
+//! 38.9, loam 35.9, clay 39.9 deg (repose 33, 38, 36, 40; sd 1.2 to 1.5 deg a pour),
+//! single pours within 3.6 deg.
 //! Departure: a heap of loose soil with its `c_d` stands steeper than `alpha` below
 //! 1.3 m and shallower above; these heaps stand at `alpha` at any height, and
 //! cohesive particles do not clump. Cohesion stays where the soil is intact: the grid's
@@ -108,7 +113,7 @@ use crate::terrain::grid::{CellRect, Grid};
 use crate::tool::blade::{Blade, BladePose};
 use crate::tool::surcharge::Surcharge;
 use contacts::ground_plane;
-use neighbours::{CellGrid, NeighbourList};
+use neighbours::CellGrid;
 
 /// Packing fraction of the particles' random loose packing: a particle stands for
 /// `4/3 pi r^3 / PACKING` of bulk soil.
@@ -259,15 +264,9 @@ pub struct Particles {
     fed: Vec<bool>,
     slices: usize,
     spilled: f64,
-    /// The neighbour list (a Verlet list): every pair closer than the contact range plus
-    /// the skin at the positions `built`, valid while no particle has moved half the
-    /// skin from there.
-    list: NeighbourList,
-    /// Per substep, the listed pairs within the contact range.
-    pairs: Vec<(u32, u32)>,
-    /// Per pair, the first particle's share of a push (the mass scaling by height) and the
-    /// pair's contact friction.
-    shares: Vec<[f64; 2]>,
+    /// Per substep, the pairs within the contact range at the prediction, with the first
+    /// particle's share of a push (the mass scaling by height) and the pair's friction.
+    pairs: Vec<Pair>,
     /// Per substep, the particles near the blade's plate.
     near_blade: Vec<u32>,
     /// The mass scaling's logistic, tabulated ([`stack_table`]).
@@ -327,7 +326,14 @@ struct Scratch {
     u16: Vec<u16>,
     u64: Vec<u64>,
     gone: Vec<bool>,
-    remap: Vec<u32>,
+    cells: neighbours::Cells,
+    found: Vec<(u32, u32)>,
+    /// Per particle, the wave after its last pair's (`contact_pairs_within`).
+    next_wave: Vec<u32>,
+    /// Pairs per wave, then where each wave starts.
+    waves: Vec<u32>,
+    /// The pairs with their waves, in the search's order.
+    unsorted: Vec<(u32, Pair)>,
 }
 
 /// Mass scaling of stacked pairs: a pair one diameter apart in height shares a push
@@ -370,14 +376,17 @@ const Q_BINS: usize = 64;
 /// calibration was measured).
 const CONTACT_MARGIN: f64 = 0.1;
 
-/// The neighbour list's skin as a fraction of the radius: pairs up to `2 r (1 +
-/// CONTACT_MARGIN) + SKIN r` apart are listed, and the list holds until a particle has
-/// moved `SKIN r / 2` from where it was listed.
-const SKIN: f64 = 1.0;
+/// A contact pair of a substep: particles `i < j` (indices into the sorted arrays), the
+/// share of a push `i` takes (the mass scaling by height, `j` takes the rest) and the
+/// pair's contact friction.
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    i: u32,
+    j: u32,
+    share: f64,
+    mu: f64,
+}
 
-/// Particles added since the list was built (checked against it one by one) beyond this
-/// share of the listed count make the next substep rebuild it instead.
-const EXTRA_SHARE: usize = 8;
 impl Particles {
     /// An empty system for `slices` blade slices and the scene's materials.
     pub fn new(config: &ParticlesConfig, materials: &[SceneMaterial], slices: usize, rng: Rng) -> Self {
@@ -417,9 +426,7 @@ impl Particles {
             wedge_move: [0.0; 3],
             slices,
             spilled: 0.0,
-            list: NeighbourList::default(),
             pairs: Vec::new(),
-            shares: Vec::new(),
             near_blade: Vec::new(),
             stack_table: stack_table(),
             rng,
@@ -536,16 +543,11 @@ impl Particles {
                 self.pos[i][c] += v[c] * h;
             }
         }
-        // Neighbours of the predicted positions, from the list (the particles that moved
-        // half the skin listed again, or when too many did, the particles sorted by cell
-        // and the list built anew).
+        // The pairs of the predicted positions within the contact range, from the
+        // particles sorted by cell.
         let range = 2.0 * r * (1.0 + CONTACT_MARGIN);
-        let skin = SKIN * r;
-        if !self.list.refresh(&self.pos, skin, range + skin, EXTRA_SHARE) {
-            let cells = self.sort_by_cell(range + skin);
-            self.list.build(&self.pos, &self.scratch.sorted_keys, cells, range + skin);
-        }
-        self.active_pairs(range);
+        self.sort_by_cell(range);
+        self.contact_pairs_within(range);
         // Ground planes under the particles.
         self.ground.clear();
         for p in &self.pos {
@@ -654,50 +656,76 @@ impl Particles {
         }
     }
 
-    /// The listed pairs within `range` at the predicted positions, with their shares of
-    /// a push and contact friction.
+    /// The pairs within `range` at the predicted positions (`pos`, sorted by cells of
+    /// `range`, their keys in `scratch.sorted_keys`), with their shares of a push and
+    /// contact friction, in the neighbour search's fixed order.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    fn active_pairs(&mut self, range: f64) {
+    fn contact_pairs_within(&mut self, range: f64) {
         let d0 = 2.0 * self.config.radius_m;
-        let r2 = range * range;
         let to_table = STACK_STEPS as f64 / (2.0 * STACK_RANGE);
         let table = &self.stack_table;
-        self.pairs.clear();
-        self.shares.clear();
-
-        for &(a, b) in &self.list.pairs {
+        let s = &mut self.scratch;
+        s.cells.of(&s.sorted_keys);
+        s.found.clear();
+        s.cells.pairs_within(&self.pos, range, &mut s.found);
+        let (prev, material, materials) = (&self.prev, &self.material, &self.materials);
+        // Each pair's wave: the first after every earlier pair of either particle's. Pairs
+        // of a wave share no particle, so solving the waves in turn, each in the search's
+        // order, gives the passes the same results bit for bit as the search's order
+        // (a pair's correction moves only its own two particles), with no chain of
+        // dependent pairs for the processor to wait on.
+        let n = self.pos.len();
+        s.next_wave.clear();
+        s.next_wave.resize(n, 0);
+        s.waves.clear();
+        s.unsorted.clear();
+        for &(a, b) in &s.found {
             let (i, j) = (a as usize, b as usize);
-            let (p, q) = (&self.pos[i], &self.pos[j]);
-            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 {
-                continue;
+            let w = s.next_wave[i].max(s.next_wave[j]);
+            s.next_wave[i] = w + 1;
+            s.next_wave[j] = w + 1;
+            if s.waves.len() <= w as usize {
+                s.waves.push(0);
             }
-            self.pairs.push((a, b));
-            let dz = self.prev[i][2] - self.prev[j][2];
+            s.waves[w as usize] += 1;
+            let dz = prev[i][2] - prev[j][2];
             let u = ((STACK_SCALE * dz / d0).clamp(-STACK_RANGE, STACK_RANGE) + STACK_RANGE) * to_table;
             let k = (u as usize).min(STACK_STEPS - 1);
             let share = table[k] + (table[k + 1] - table[k]) * (u - k as f64);
-            let (mi, mj) =
-                (&self.materials[self.material[i] as usize], &self.materials[self.material[j] as usize]);
-            self.shares.push([share, 0.5 * (mi.friction + mj.friction)]);
+            let mu =
+                0.5 * (materials[material[i] as usize].friction + materials[material[j] as usize].friction);
+            s.unsorted.push((w, Pair { i: a, j: b, share, mu }));
+        }
+        // Stable counting sort by wave.
+        let mut start = 0;
+        for c in s.waves.iter_mut() {
+            let k = *c;
+            *c = start;
+            start += k;
+        }
+        self.pairs.clear();
+        self.pairs.resize(s.unsorted.len(), Pair { i: 0, j: 0, share: 0.0, mu: 0.0 });
+        for &(w, pair) in &s.unsorted {
+            let at = &mut s.waves[w as usize];
+            self.pairs[*at as usize] = pair;
+            *at += 1;
         }
     }
 
     /// Sorts the particles by the cell of size `cell` they are in (z, then y, then x; in
-    /// index order within a cell): neighbours lie near each other in memory, and a row of
-    /// cells is a run of the order (`neighbours`). Stable, so the order depends on the
-    /// positions and the previous order only. Leaves the sorted keys in
-    /// `scratch.sorted_keys`; returns the cells.
+    /// the previous order within a cell): neighbours lie near each other in memory, and a
+    /// row of cells is a run of the order (`neighbours`). Stable, so the order depends on
+    /// the positions and the previous order only. Leaves the sorted keys in
+    /// `scratch.sorted_keys`.
     #[inline(never)] // out of line: fewer instructions (callgrind), a profile per pass
-    fn sort_by_cell(&mut self, cell: f64) -> CellGrid {
-        let grid = CellGrid::covering(&self.pos, cell);
+    fn sort_by_cell(&mut self, cell: f64) {
+        let grid = CellGrid::new(cell);
         let s = &mut self.scratch;
         s.keys.clear();
         s.keys.extend(self.pos.iter().enumerate().map(|(i, p)| (grid.key(p), i as u32)));
         s.sorted_keys.clear();
-        if !s.keys.windows(2).all(|w| w[0].0 <= w[1].0) {
-            // By key, then index: the stable order, without a stable sort's buffer.
-            s.keys.sort_unstable();
+        // By key, then index: the stable order, without a stable sort's buffer.
+        if neighbours::sort_keys(&mut s.keys) {
             s.perm.clear();
             s.perm.extend(s.keys.iter().map(|k| k.1));
             let perm = &s.perm;
@@ -710,7 +738,6 @@ impl Particles {
             permute(&mut self.birth, perm, &mut s.u64);
         }
         s.sorted_keys.extend(s.keys.iter().map(|k| k.0));
-        grid
     }
 
     /// The particles within reach of the blade's plate over the substep (from `b0` to
