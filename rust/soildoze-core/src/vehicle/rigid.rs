@@ -13,8 +13,9 @@
 //!   about; at the middles of equal segments it tipped forward at 27.5 deg against a static
 //!   limit of 34.6), each touching its own ground pad: a box placed each step at the
 //!   grid's surface under the roller, turned to the grid's normal and lowered by the
-//!   roller's Bekker sinkage. Only a roller and its own pad collide (a contact-pair filter); no heightfield is built. The
-//!   pads are frictionless: they carry the normal load only. The sinkage follows (lagged)
+//!   roller's Bekker sinkage. Only a roller and its own pad collide (a contact-pair
+//!   filter); no heightfield is built. The pads are frictionless: they carry the normal
+//!   load only. The sinkage follows (lagged)
 //!   the pressure of an elastic foundation under the same total load and pitch and roll
 //!   moments (linear along and across the tracks), not each roller's own contact force:
 //!   rigid contacts share a load among many points in no determinate way, and a sinkage
