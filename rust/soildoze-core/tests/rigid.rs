@@ -29,6 +29,14 @@ fn on_sand(dt: f64, slope_x: f64, slope_y: f64) -> (SoilWorld, RigidCtl) {
     (w, m)
 }
 
+/// Level firm clay (c = 30 kPa at its void ratio), the arms at `lift`.
+fn on_clay(dt: f64, lift: f64) -> (SoilWorld, RigidCtl) {
+    let w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
+    let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);
+    m.set_arms(&w, lift, 0.0);
+    (w, m)
+}
+
 fn finite(m: &RigidCtl) {
     let s = &m.state;
     assert!(
@@ -755,9 +763,7 @@ fn on_a_cohesive_soil_a_slowly_raised_cross_slope_gives_way_within_10_percent_of
     // not at the sliding limit. (While the rollers' strength followed their own contact
     // impulses, only the few the solver loaded held any cohesion, and it slid at 35 deg.)
     let dt = 1.0 / 60.0;
-    let mut w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
-    let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);
-    m.set_arms(&w, 0.3, 0.0);
+    let (mut w, mut m) = on_clay(dt, 0.3);
     let t = &m.config.tracks;
     let tip = (0.5 * t.gauge_m / m.com_height()).atan();
     let area = 2.0 * t.width_m * t.contact_length_m;
@@ -807,9 +813,7 @@ fn nose_down_with_the_arms_raised_it_tips_forward_within_10_percent_of_the_stati
     // atan((l / 2 - x) / h), x the centre of mass ahead of the tracks' middle and h its
     // height above their ground line. What a machine leaning on a pile's far side does.
     let dt = 1.0 / 60.0;
-    let mut w = SoilWorld::new(&level_scene("clay", dt).unwrap(), 0, None).unwrap();
-    let mut m = RigidCtl::new(CtlConfig::load("ctl").unwrap(), &w, 8.0, 0.0, 0.0, dt);
-    m.set_arms(&w, 1.0, 0.0);
+    let (mut w, mut m) = on_clay(dt, 1.0);
     for _ in 0..60 {
         m.step(&mut w, &RELEASED);
     }

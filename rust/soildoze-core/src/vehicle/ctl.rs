@@ -94,7 +94,12 @@ pub struct CtlState {
 /// of the drive power, that half over the speed (the rimpull curve of a specification
 /// sheet, on the ground speed: the slip's loss is not charged to the engine).
 pub fn drive_force(t: &TrackConfig, travel: f64) -> f64 {
-    t.max_drive_force_n.min(0.5 * t.max_drive_power_w / travel.abs().max(1e-9))
+    tractive_effort(t.max_drive_force_n, 0.5 * t.max_drive_power_w, travel)
+}
+
+/// The curve of [`drive_force`] from a track's largest force and its share of the power.
+fn tractive_effort(max_force: f64, power: f64, travel: f64) -> f64 {
+    max_force.min(power / travel.abs().max(1e-9))
 }
 
 /// Janosi-Hanamoto: the fraction of the largest traction a track of length `l` develops at
@@ -165,7 +170,7 @@ impl TrackSoil {
 
     /// The drive's force at ground speed `v`, N ([`drive_force`]).
     fn drive_at(&self, v: f64) -> f64 {
-        self.drive.min(self.power / v.abs().max(1e-9))
+        tractive_effort(self.drive, self.power, v)
     }
 }
 
@@ -645,10 +650,7 @@ impl Ctl {
         (self.lift, self.pitch) = (lift, pitch);
         // Bedrock stops the blade: a lowering that would drive the edge into it is refused.
         let e = self.to_world(self.edge_in_chassis());
-        let floor = soil
-            .grid
-            .cell_at(e.x, e.y)
-            .map_or(f64::NEG_INFINITY, |(ix, iy)| soil.grid.bedrock()[soil.grid.index(ix, iy)]);
+        let floor = soil.grid.bedrock_at(e.x, e.y);
         if e.z < floor && e.z < edge.z {
             (self.lift, self.pitch) = (old_lift, old_pitch);
         }

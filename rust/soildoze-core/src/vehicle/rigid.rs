@@ -185,6 +185,22 @@ struct Roller {
     sinkage: f64,
 }
 
+/// The ground under a roller in one step: where its contact is, its pad's top and turn,
+/// and the soil's strength and shear modulus there.
+#[derive(Clone, Copy, Debug)]
+struct RollerGround {
+    /// The roller's contact, world, m.
+    at: DVec3,
+    /// The top of its pad under it (the surface less its sinkage), world, m.
+    ground: DVec3,
+    /// The pad's frame: x along the track in the ground's tangent plane, z its normal.
+    rot: DQuat,
+    /// Its Mohr-Coulomb strength, N (0 in the air).
+    strength: f64,
+    /// Janosi-Hanamoto `K` of the soil under it, m.
+    shear_k: f64,
+}
+
 /// A roller collides with its own pad only (the same `user_data`).
 struct OwnPad;
 
@@ -243,6 +259,8 @@ pub struct RigidCtl {
     /// The bedrock's bound this step, N (0 while the edge is above it).
     floor_bound: f64,
     rollers: Vec<Roller>,
+    /// Scratch for the rollers' ground in a step, kept to spare an allocation a step.
+    grounds: Vec<RollerGround>,
     gravity: DVec3,
     lift: f64,
     pitch: f64,
@@ -363,6 +381,7 @@ impl RigidCtl {
             floor_joint,
             floor_bound: 0.0,
             rollers,
+            grounds: Vec::new(),
             gravity: DVec3::new(0.0, 0.0, -GRAVITY),
             lift: 0.0,
             pitch: 0.0,
@@ -533,10 +552,7 @@ impl RigidCtl {
         self.pitch = (self.pitch + clamp(cmd.pitch) * cfg.blade.pitch_max_rate_rad_s * dt).clamp(plo, phi);
         // Bedrock stops the blade: a lowering that would drive the edge into it is refused.
         let e = origin + axes * edge_local(&cfg, &arm_pose(&cfg, self.lift, self.pitch));
-        let floor = soil
-            .grid
-            .cell_at(e.x, e.y)
-            .map_or(f64::NEG_INFINITY, |(ix, iy)| soil.grid.bedrock()[soil.grid.index(ix, iy)]);
+        let floor = soil.grid.bedrock_at(e.x, e.y);
         if e.z < floor && e.z < edge_before.z {
             (self.lift, self.pitch) = (old_lift, old_pitch);
         }
@@ -604,10 +620,7 @@ impl RigidCtl {
         // The bedrock under the edge: once the edge reaches it, a hold as the blade's,
         // upward only, stops the edge going down through it however the chassis moves
         // (the arms' own lowering into it is refused above).
-        let rock = soil
-            .grid
-            .cell_at(edge.x, edge.y)
-            .map_or(f64::NEG_INFINITY, |(ix, iy)| soil.grid.bedrock()[soil.grid.index(ix, iy)]);
+        let rock = soil.grid.bedrock_at(edge.x, edge.y);
         self.floor_bound =
             if edge.z <= rock + FLOOR_REACH_M { FLOOR_HOLD_WEIGHTS * self.mass() * GRAVITY } else { 0.0 };
         let frame_f = Pose::from_parts(edge, DQuat::from_rotation_arc(DVec3::X, DVec3::Z));
@@ -623,34 +636,33 @@ impl RigidCtl {
         let area = t.width_m * t.contact_length_m / t.points as f64;
         let mut strength = [0.0; 2];
         let mut shear_k = [0.0; 2];
-        let grounds: Vec<(DVec3, DVec3, DQuat, f64, f64)> = self
-            .rollers
-            .iter()
-            .map(|r| {
-                let p = origin + axes * r.contact;
-                let n = surface_normal(soil, p.x, p.y);
-                let ground = DVec3::new(p.x, p.y, soil.grid.sample(p.x, p.y) - r.sinkage);
-                let along = (axes.col(0) - n * n.dot(axes.col(0))).normalize();
-                let rot = DQuat::from_mat3(&DMat3::from_cols(along, n.cross(along), n));
-                let (c, tan, kk) = soil.soil_at(p.x, p.y).map_or((0.0, 0.6, 0.01), |(m, s)| {
-                    (
-                        s.cohesion,
-                        s.friction_angle.tan(),
-                        soil.materials[m].material.terramechanics.shear_modulus_k_m,
-                    )
-                });
-                // Mohr-Coulomb strength on the last step's load share: the damper's bound.
-                // (On its own contact's load, the cohesion held only under the rollers the
-                // solver happened to load: parked across stiff clay it slid at 35 deg, not
-                // tipped.) A roller off the ground holds nothing, its cohesion included.
-                let airborne = (p - ground).dot(n) > AIRBORNE_GAP_M;
-                let s_max = if r.share > 0.0 && !airborne { area * c + r.share * tan } else { 0.0 };
-                (p, ground, rot, s_max, kk)
-            })
-            .collect();
+        // The ground under each roller this step, into a buffer kept between steps.
+        let mut grounds = std::mem::take(&mut self.grounds);
+        grounds.clear();
+        grounds.extend(self.rollers.iter().map(|r| {
+            let at = origin + axes * r.contact;
+            let n = surface_normal(soil, at.x, at.y);
+            let ground = DVec3::new(at.x, at.y, soil.grid.sample(at.x, at.y) - r.sinkage);
+            let along = (axes.col(0) - n * n.dot(axes.col(0))).normalize();
+            let rot = DQuat::from_mat3(&DMat3::from_cols(along, n.cross(along), n));
+            let (c, tan, shear_k) = soil.soil_at(at.x, at.y).map_or((0.0, 0.6, 0.01), |(m, s)| {
+                (
+                    s.cohesion,
+                    s.friction_angle.tan(),
+                    soil.materials[m].material.terramechanics.shear_modulus_k_m,
+                )
+            });
+            // Mohr-Coulomb strength on the last step's load share: the damper's bound. (On
+            // its own contact's load, the cohesion held only under the rollers the solver
+            // happened to load: parked across stiff clay it slid at 35 deg, not tipped.) A
+            // roller off the ground holds nothing, its cohesion included.
+            let airborne = (at - ground).dot(n) > AIRBORNE_GAP_M;
+            let strength = if r.share > 0.0 && !airborne { area * c + r.share * tan } else { 0.0 };
+            RollerGround { at, ground, rot, strength, shear_k }
+        }));
         for (r, g) in self.rollers.iter().zip(&grounds) {
-            strength[r.track] += g.3;
-            shear_k[r.track] += g.4 / t.points as f64;
+            strength[r.track] += g.strength;
+            shear_k[r.track] += g.shear_k / t.points as f64;
         }
         // A driven belt pushes with no more than its drive gives at the track's travel
         // speed (the tractive-effort curve): each roller's share of the soil's strength is
@@ -666,7 +678,8 @@ impl RigidCtl {
                 1.0
             }
         });
-        for (k, &(p, ground, rot, s_max, kk)) in grounds.iter().enumerate() {
+        for (k, g) in grounds.iter().enumerate() {
+            let RollerGround { at: p, ground, rot, strength: s_max, shear_k: kk } = *g;
             let r = &self.rollers[k];
             let n = rot * DVec3::Z;
             let along = rot * DVec3::X;
@@ -717,6 +730,7 @@ impl RigidCtl {
                 j.data.set_motor_max_force(JointAxis::LinY, s_max);
             }
         }
+        self.grounds = grounds;
         // 5. Forces: the blade's half, with both the force and the torque cleared first
         // (rapier's reset_forces keeps the torque).
         {
@@ -815,38 +829,34 @@ impl RigidCtl {
                 * s.signum();
         }
         let limit = strength[0] * drive_share[0] + strength[1] * drive_share[1];
-        self.on_blade = self.blade_net(failure, f) + DVec3::Z * self.floor_net();
+        self.on_blade =
+            self.blade_net(failure, f) + DVec3::Z * self.hold_net(self.floor_joint, self.floor_bound);
         let force = (-self.on_blade).to_array();
         self.state = self.sense(slip, traction, limit, force);
         report
     }
 
-    /// The soil's net force on the blade in the last step: the applied half plus what the
-    /// holding motor gave. The motor's impulse is its last substep's (the solver takes
+    /// What a bounded hold ([`HOLD_DAMPING`] motor with bound `bound / 2`, plus `bound / 2`
+    /// applied) gave in the last step along its axis, N, in `[0, bound]`: the applied half
+    /// plus the motor's part. The motor's impulse is its last substep's (the solver takes
     /// `num_solver_iterations` substeps) on the joint's first body, the world anchor: the
     /// chassis felt its negative.
-    fn blade_net(&self, failure: DVec3, f: f64) -> DVec3 {
-        let substep = self.dt / self.phys.params.num_solver_iterations as f64;
-        let held =
-            self.phys.joints.get(self.blade_joint).map_or(0.0, |j| -j.data.motors[0].impulse / substep);
-        if f > 1e-9 {
-            failure * (0.5 + held.clamp(-0.5 * f, 0.5 * f) / f)
-        } else {
-            DVec3::ZERO
+    fn hold_net(&self, joint: ImpulseJointHandle, bound: f64) -> f64 {
+        if bound <= 1e-9 {
+            return 0.0;
         }
+        let substep = self.dt / self.phys.params.num_solver_iterations as f64;
+        let held = self.phys.joints.get(joint).map_or(0.0, |j| -j.data.motors[0].impulse / substep);
+        0.5 * bound + held.clamp(-0.5 * bound, 0.5 * bound)
     }
 
-    /// The bedrock's push up on the edge in the last step, N: the applied half plus what
-    /// its hold gave (as [`Self::blade_net`]).
-    fn floor_net(&self) -> f64 {
-        let substep = self.dt / self.phys.params.num_solver_iterations as f64;
-        let b = 0.5 * self.floor_bound;
-        let held =
-            self.phys.joints.get(self.floor_joint).map_or(0.0, |j| -j.data.motors[0].impulse / substep);
-        if b > 0.0 {
-            b + held.clamp(-b, b)
+    /// The soil's net force on the blade in the last step (its FEE hold along `failure`,
+    /// of magnitude `f`), N.
+    fn blade_net(&self, failure: DVec3, f: f64) -> DVec3 {
+        if f > 1e-9 {
+            failure / f * self.hold_net(self.blade_joint, f)
         } else {
-            0.0
+            DVec3::ZERO
         }
     }
 
