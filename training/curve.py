@@ -1,6 +1,8 @@
-"""Plot PPO's learning curve from run folders beside the random and scripted baselines.
+"""Plot learning curves from run folders beside the random and scripted baselines.
 
-``python training/curve.py runs/ppo_SoilDoze-v0_* --out learning_curve.png``
+``python training/curve.py runs/ppo_SoilDoze-v0_* --out learning_curve.png``: one curve
+per algorithm (the run folder's prefix, as ``train.py`` names it: ``runs/ppo_...`` and
+``runs/sac_...`` in one plot), each seed faint and their mean bold.
 """
 
 from __future__ import annotations
@@ -29,20 +31,27 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=Path("learning_curve.png"))
     args = p.parse_args(argv)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
-    curves = []
+    # Runs grouped by algorithm, the run folder's prefix (train.py's `<algo>_<env>_<n>`).
+    groups: dict[str, list[Path]] = {}
     for run in args.runs:
-        data = np.load(run / "evaluations.npz")
-        steps, mean = data["timesteps"], data["results"].mean(axis=1)
-        curves.append((steps, mean))
-        ax.plot(steps, mean, color="tab:blue", alpha=0.35, lw=1)
-    n = min(len(c[0]) for c in curves)
-    ax.plot(
-        curves[0][0][:n],
-        np.mean([c[1][:n] for c in curves], axis=0),
-        color="tab:blue",
-        lw=2,
-        label=f"PPO, mean of {len(curves)} seeds",
-    )
+        groups.setdefault(run.name.split("_")[0].upper(), []).append(run)
+    colors = iter(("tab:blue", "tab:purple", "tab:orange", "tab:brown"))
+    for algo, runs in groups.items():
+        color = next(colors, "tab:gray")
+        curves = []
+        for run in runs:
+            data = np.load(run / "evaluations.npz")
+            steps, mean = data["timesteps"], data["results"].mean(axis=1)
+            curves.append((steps, mean))
+            ax.plot(steps, mean, color=color, alpha=0.35, lw=1)
+        n = min(len(c[0]) for c in curves)
+        ax.plot(
+            curves[0][0][:n],
+            np.mean([c[1][:n] for c in curves], axis=0),
+            color=color,
+            lw=2,
+            label=f"{algo}, mean of {len(curves)} seeds",
+        )
     env = gym.make(args.env)  # the baselines' policies are of its spaces
     for name, color in (("scripted", "tab:green"), ("random", "tab:red")):
         policy = load_policy(name, env, 0)

@@ -3,10 +3,11 @@
 ``python -m soildoze.research.bench [--seconds S] [--envs N]`` prints, for every registered
 SoilDoze id and for ``Ant-v5`` and ``HalfCheetah-v5`` (when ``mujoco`` is installed: the
 ``bench`` extra), the steps per second of one env with random actions
-(``gymnasium.utils.performance.benchmark_step``), then the native vector env's
-throughput at 1 and 2 worker threads with N sub-envs, and where its time goes: the Rust
-batch step alone against the whole vector step (autoresets and the Python side), the cost
-of one sub-env's reset and the episode length under random actions.
+(``gymnasium.utils.performance.benchmark_step``; SoilDoze-v0 also on the rapier3d machine),
+then the native vector env's throughput at 1 and 2 worker threads with N sub-envs (the
+best of 5 windows each, taken in turns), and where its time goes: the Rust batch step alone
+against the whole vector step (autoresets and the Python side), the cost of one sub-env's
+reset and the episode length under random actions.
 """
 
 from __future__ import annotations
@@ -23,35 +24,68 @@ import soildoze
 PEERS = ("Ant-v5", "HalfCheetah-v5")
 #: Every SoilDoze id's scene.
 SCENES = {**soildoze.ENV_IDS, **soildoze.LEVEL_ENV_IDS}
+#: Rows of the single-env table that are an id with keywords: the lane on the rapier3d
+#: machine, which issue 19 wants at least as fast as Ant-v5.
+VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
+    "SoilDoze-v0, rigid machine": ("SoilDoze-v0", {"vehicle.dynamics": "rigid"}),
+}
 
 
 def single_env_rates(seconds: float) -> dict[str, float | None]:
-    """Steps per second of one env with random actions, per id (None: not installed)."""
+    """Steps per second of one env with random actions, per row (None: not installed).
+
+    The rows are every SoilDoze id, the :data:`VARIANTS` and the MuJoCo :data:`PEERS`.
+    """
+    rows: dict[str, tuple[str, dict[str, str]]] = {
+        **{i: (i, {}) for i in (*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS)},
+        **VARIANTS,
+        **{i: (i, {}) for i in PEERS},
+    }
     rates: dict[str, float | None] = {}
-    for env_id in (*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS, *PEERS):
+    for row, (env_id, kwargs) in rows.items():
         try:
-            env = gym.make(env_id)
+            env = gym.make(env_id, **kwargs)
         except (ImportError, gym.error.DependencyNotInstalled):
-            rates[env_id] = None
+            rates[row] = None
             continue
         env.reset(seed=0)
-        rates[env_id] = float(benchmark_step(env, target_duration=seconds, seed=0))
+        rates[row] = float(benchmark_step(env, target_duration=seconds, seed=0))
         env.close()
     return rates
 
 
-def vector_rate(env_id: str, num_envs: int, threads: int, seconds: float) -> float:
-    """Env steps per second of the native vector env (random actions)."""
-    venv = soildoze.SoilDozeVectorEnv(SCENES[env_id], num_envs=num_envs, num_threads=threads)
-    venv.reset(seed=0)
+def vector_rates(
+    env_id: str, num_envs: int, threads: tuple[int, ...], seconds: float, rounds: int = 5
+) -> list[float]:
+    """Env steps per second of the native vector env at each thread count, random actions.
+
+    The vector envs run in turns, ``rounds`` windows of ``seconds / rounds`` each, every
+    env going on with its own episodes, and each rate is the env's best window: on a
+    shared machine whose speed drifts between runs and within one, the ratio of two rates
+    measured one after the other moved by 30 % (``README``), and windows taken in turns see
+    the same machine.
+    """
     rng = np.random.default_rng(0)
-    shape = (64, num_envs, *venv.single_action_space.shape)  # type: ignore[misc]
+    venvs = []
+    for t in threads:
+        venv = soildoze.SoilDozeVectorEnv(SCENES[env_id], num_envs=num_envs, num_threads=t)
+        venv.reset(seed=0)
+        venvs.append(venv)
+    shape = (64, num_envs, *venvs[0].single_action_space.shape)  # type: ignore[misc]
     actions = rng.uniform(-1, 1, shape).astype(np.float32)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        venv.step(actions[steps % 64])
-        steps += 1
-    return steps * num_envs / (time.perf_counter() - start)
+    best = [0.0] * len(venvs)
+    steps = [0] * len(venvs)
+    for _ in range(rounds):
+        for i, venv in enumerate(venvs):
+            n, start = 0, time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds:
+                venv.step(actions[steps[i] % 64])
+                steps[i] += 1
+                n += 1
+            best[i] = max(best[i], n * num_envs / (time.perf_counter() - start))
+    for venv in venvs:
+        venv.close()
+    return best
 
 
 def vector_split(env_id: str, num_envs: int, threads: int, seconds: float) -> dict[str, float]:
@@ -97,8 +131,9 @@ def vector_split(env_id: str, num_envs: int, threads: int, seconds: float) -> di
 
 def main(argv: list[str] | None = None) -> None:
     """Runs the benchmark and prints the tables."""
-    parser = argparse.ArgumentParser(prog="python -m soildoze.research.bench",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m soildoze.research.bench", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--seconds", type=float, default=5.0, help="time per measurement, s")
     parser.add_argument("--envs", type=int, default=8, help="sub-envs of the vector env")
     args = parser.parse_args(argv)
@@ -111,8 +146,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"| vector env ({args.envs} sub-envs) | 1 thread | 2 threads | speed-up |")
     print("|---|---|---|---|")
     for env_id in SCENES:
-        one = vector_rate(env_id, args.envs, 1, args.seconds)
-        two = vector_rate(env_id, args.envs, 2, args.seconds)
+        one, two = vector_rates(env_id, args.envs, (1, 2), args.seconds)
         print(f"| {env_id} | {one:,.0f} | {two:,.0f} | {two / one:.2f}x |")
     print()
     print(

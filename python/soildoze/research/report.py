@@ -802,7 +802,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     parts += ["", "| vector env, 8 sub-envs | 1 thread | 2 threads |", "|---|---|---|"]
     for env_id in soildoze.ENV_IDS:
-        one, two = (bench.vector_rate(env_id, 8, t, seconds) for t in (1, 2))
+        one, two = bench.vector_rates(env_id, 8, (1, 2), seconds)
         parts.append(f"| {env_id} | {one:,.0f} | {two:,.0f} ({two / one:.2f}x) |")
     parts += [
         "",

@@ -1,6 +1,7 @@
 //! The native vector env's batch step without Python: SoilDoze-v0's 8 sub-envs stepped by
 //! 1 and 2 threads, in the same run, best of 5 windows each, episodes reset as they end
-//! (as the vector env's autoreset does): `cargo bench -p soildoze-core --bench batch`.
+//! (as the vector env's autoreset does), and one sub-env's reset: `cargo bench -p
+//! soildoze-core --bench batch`.
 //! What `python -m soildoze.research.bench` measures on top is the binding and Python.
 use std::hint::black_box;
 use std::time::Instant;
@@ -47,12 +48,33 @@ fn per_call_us(scene: &Scene, n: usize, threads: usize) -> f64 {
     best * 1e6
 }
 
+/// One episode's reset (the terrain drawn, the world built, the machine placed), best of
+/// 5 windows: a reset is one sub-env's job in the batch step that autoresets it, and a
+/// job longer than the others' leaves the other thread waiting.
+fn reset_us(scene: &Scene) -> f64 {
+    let mut batch = TaskBatch::new(scene, 1, 0, 1, None).unwrap();
+    let mut best = f64::INFINITY;
+    for window in 0..6 {
+        let calls = 200;
+        let t = Instant::now();
+        for k in 0..calls {
+            batch.reset_one(0, 5000 + k).unwrap();
+        }
+        if window > 0 {
+            best = best.min(t.elapsed().as_secs_f64() / calls as f64);
+        }
+    }
+    best * 1e6
+}
+
 fn main() {
     let scene = Scene::load("soildoze_v0", &[]).unwrap();
     let n = 8;
+    let reset = reset_us(&scene);
     let one = per_call_us(&scene, n, 1);
     let two = per_call_us(&scene, n, 2);
     println!("SoilDoze-v0, {n} sub-envs, 1 thread   {one:>8.1} us per batch step");
     println!("SoilDoze-v0, {n} sub-envs, 2 threads  {two:>8.1} us per batch step");
     println!("speed-up                             {:>8.2}x", one / two);
+    println!("one sub-env's reset                  {reset:>8.1} us");
 }

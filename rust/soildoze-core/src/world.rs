@@ -197,12 +197,15 @@ impl SoilWorld {
             if let Some(last) = bounds.last_mut() {
                 last.0 = bedrock; // the last stratum reaches bedrock
             }
-            for &(bottom, top, m, e) in bounds.iter().rev() {
-                grid.push_layer(
-                    i,
-                    Layer { thickness: top - bottom, void_ratio: e, material: m, disturbed: false },
-                );
-            }
+            grid.push_layers(
+                i,
+                bounds.iter().rev().map(|&(bottom, top, m, e)| Layer {
+                    thickness: top - bottom,
+                    void_ratio: e,
+                    material: m,
+                    disturbed: false,
+                }),
+            );
         }
         drop(surface);
         let b = &scene.blade;

@@ -236,6 +236,21 @@ impl Grid {
 
     /// Puts a layer on top of column `i` (merging it with a top layer of the same kind).
     pub fn push_layer(&mut self, i: usize, layer: Layer) {
+        self.stack(i, layer);
+        self.refresh(i);
+    }
+
+    /// Puts `layers` on column `i`, bottom first, as [`Self::push_layer`] one by one would
+    /// (the column's totals summed once, not after each: a reset builds every column so).
+    pub fn push_layers(&mut self, i: usize, layers: impl IntoIterator<Item = Layer>) {
+        for layer in layers {
+            self.stack(i, layer);
+        }
+        self.refresh(i);
+    }
+
+    /// [`Self::push_layer`] without updating the column's totals.
+    fn stack(&mut self, i: usize, layer: Layer) {
         if !(layer.thickness > 0.0) {
             return;
         }
@@ -250,7 +265,6 @@ impl Grid {
             }
             _ => col.push(layer),
         }
-        self.refresh(i);
     }
 
     /// Deposits `solid` m^3 of `material` on cell `i` as loose soil at void ratio

@@ -156,6 +156,56 @@ impl Terrain {
         z
     }
 
+    /// [`fractal_noise`] at every cell centre, row-major: the same operations in the same
+    /// order, so the same bits, but each octave's lattice values are hashed once per
+    /// lattice cell a row crosses and its fade once per column and row, not per point (the
+    /// noise was most of a reset: a lattice cell spans 20 grid cells at SoilDoze-v0's 2 m
+    /// wavelength and 0.1 m cells).
+    fn noise_sums(
+        &self,
+        n: &NoiseSpec,
+        nx: usize,
+        ny: usize,
+        cx: &dyn Fn(usize) -> f64,
+        cy: &dyn Fn(usize) -> f64,
+    ) -> Vec<f64> {
+        let mut sums = vec![0.0; nx * ny];
+        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+        // Lattice index and faded fraction of a coordinate, as `value_noise` takes them.
+        let split = |x: f64| {
+            let f = x.floor();
+            (f as i64, fade(x - f))
+        };
+        let mut weight = 1.0;
+        let mut inv_wavelength = 1.0 / n.wavelength_m;
+        for &key in &self.octave_keys {
+            let columns: Vec<(i64, f64)> = (0..nx).map(|ix| split(cx(ix) * inv_wavelength)).collect();
+            for (iy, row) in sums.chunks_exact_mut(nx.max(1)).enumerate().take(ny) {
+                let (j, v) = split(cy(iy) * inv_wavelength);
+                let mut corners: Option<(i64, [f64; 4])> = None;
+                for (sum, &(i, u)) in row.iter_mut().zip(&columns) {
+                    let l = match corners {
+                        Some((at, l)) if at == i => l,
+                        _ => {
+                            let l = [
+                                lattice(key, i, j),
+                                lattice(key, i + 1, j),
+                                lattice(key, i, j + 1),
+                                lattice(key, i + 1, j + 1),
+                            ];
+                            corners = Some((i, l));
+                            l
+                        }
+                    };
+                    *sum += weight * lerp(lerp(l[0], l[1], u), lerp(l[2], l[3], u), v);
+                }
+            }
+            weight *= n.persistence;
+            inv_wavelength *= 2.0;
+        }
+        sums
+    }
+
     /// Surface height at world (x, y), m. Summation order (plane, noise, mounds, ruts,
     /// ramps) is the one [`heights`] uses, so the two agree bit for bit.
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
@@ -182,10 +232,17 @@ impl Terrain {
         // Same expression as Grid::cell_center, so centres match the grid's bit for bit.
         let cx = |ix: usize| origin[0] + (ix as f64 + 0.5) * cell_size;
         let cy = |iy: usize| origin[1] + (iy as f64 + 0.5) * cell_size;
+        let s = &self.spec;
         let mut z = Vec::with_capacity(nx * ny);
         for iy in 0..ny {
             for ix in 0..nx {
-                z.push(self.plane_and_noise(cx(ix), cy(iy)));
+                z.push(s.base_height_m + s.slope_x * cx(ix) + s.slope_y * cy(iy));
+            }
+        }
+        if let Some(n) = &s.noise {
+            let sums = self.noise_sums(n, nx, ny, &cx, &cy);
+            for (v, sum) in z.iter_mut().zip(sums) {
+                *v += n.amplitude_m * sum;
             }
         }
         // Mounds touch only the cells in their bounding box: 10,000 mounds on a large grid
@@ -534,6 +591,27 @@ mod tests {
             for ix in 0..nx {
                 let [x, y] = center(origin, cell, ix, iy);
                 assert_eq!(z[iy * nx + ix].to_bits(), t.height_at(x, y).to_bits(), "cell ({ix}, {iy})");
+            }
+        }
+    }
+
+    #[test]
+    fn sampled_noise_equals_point_evaluation_bit_for_bit() {
+        // The grid sampler hashes each lattice cell once per row; it must give the bits
+        // `height_at` gives, with lattice cells wider than a grid cell and narrower, on a
+        // grid straddling the origin (negative lattice indices).
+        for wavelength_m in [3.0, 0.4, 0.05] {
+            let noise = NoiseSpec { amplitude_m: 0.05, wavelength_m, octaves: 3, persistence: 0.5 };
+            let spec = TerrainSpec { noise: Some(noise), ..rich() };
+            let (nx, ny, cell, origin) = (61, 37, 0.13, [-4.1, -2.3]);
+            let t = Terrain::generate(&spec, origin, [nx as f64 * cell, ny as f64 * cell], 11);
+            let z = t.sample(nx, ny, cell, origin);
+            for iy in 0..ny {
+                for ix in 0..nx {
+                    let [x, y] = center(origin, cell, ix, iy);
+                    let (got, want) = (z[iy * nx + ix], t.height_at(x, y));
+                    assert_eq!(got.to_bits(), want.to_bits(), "wavelength {wavelength_m}, cell ({ix}, {iy})");
+                }
             }
         }
     }
