@@ -172,7 +172,9 @@ class LevelPlanner:
     shortened near an edge), so turning there keeps the machine on the grid.
     SoilDoze-v0's stall guard lifts the edge when the soil resists more than the tracks can
     push, and a pass (or a drive to its start) that makes no headway for ``stuck_steps``
-    is given up: the machine backs straight out as long, then plans again. It reads only
+    is given up: the machine backs straight out as long, then plans again. Pitched nose
+    down past ``nose_down_rad`` (over a pile's crest) it lowers the blade onto the ground
+    ahead whatever the plan. It reads only
     the observation (the edge's place and heading on the site, the maps, its height over
     the target, the forces): one planner per env, reset with it.
 
@@ -190,6 +192,9 @@ class LevelPlanner:
             after which a push or a drive is given up, and the machine backs out.
         push_speed: belt command while pushing (1 is 1 m/s).
         travel_speed: belt command while driving to a push's start.
+        nose_down_rad: the chassis' nose-down pitch beyond which the blade is lowered
+            onto the ground ahead whatever the plan (rad; the rigid machine rolled over
+            pile crests with its arms raised without it).
         ego_shape: the observation's ego map's shape (the env's ``map_shapes``).
         site_shape: its site map's shape.
     """
@@ -206,6 +211,7 @@ class LevelPlanner:
         stuck_steps: int = 20,
         push_speed: float = 0.8,
         travel_speed: float = 1.0,
+        nose_down_rad: float = 0.35,
         ego_shape: tuple[int, int] = (16, 16),
         site_shape: tuple[int, int] = (12, 8),
     ) -> None:
@@ -217,6 +223,7 @@ class LevelPlanner:
         self.look_rows = look_rows
         self.stuck_steps = stuck_steps
         self.push_speed, self.travel_speed = push_speed, travel_speed
+        self.nose_down_rad = nose_down_rad
         self.reset()
 
     def reset(self) -> None:
@@ -265,6 +272,17 @@ class LevelPlanner:
 
     def __call__(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
         """The action for one observation of ``SoilDozeLevel-v0``."""
+        a = self._action(obs)
+        # Nose down past `nose_down_rad` (over a pile's crest onto its far face, at about
+        # its repose) the machine is near its forward tipping limit (34.7 deg with the arms
+        # raised, tests/rigid.rs): the blade goes down onto the ground ahead, the arms'
+        # mass low, as an operator's would, and does not rise (backing out raises it).
+        if obs["proprio"][_P["chassis_pitch_rad"]] < -self.nose_down_rad:
+            a[2] = -1.0
+        return a
+
+    def _action(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
+        """The plan's action, before the nose-down guard."""
         p = np.asarray(obs["proprio"], dtype=np.float64)
         x, y, yaw = self._place(p)
         pitch = float(np.clip(-p[_P["pitch_rad"]] / 0.2, -1.0, 1.0))

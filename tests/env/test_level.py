@@ -139,3 +139,30 @@ def test_the_planner_spreads_the_piles_inside_the_site_and_the_ledger_holds(seed
     assert info["rms_error_m"] < 0.55 * rms0, f"RMS {rms0:.3f} -> {info['rms_error_m']:.3f} m"
     now = info["soil_solid_volume_m3"] + info["spilled_solid_volume_m3"]
     assert now == pytest.approx(total, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [30002, 30003])
+def test_on_the_rigid_machine_the_planner_goes_over_pile_crests_without_rolling_over(
+    seed: int,
+) -> None:
+    """Over a pile's crest onto its far face the planner lowers the blade.
+
+    On these sites the rapier3d machine, its arms raised while it backed out over a crest,
+    pitched nose down to 83 deg about its blade and rolled over (at steps 896 and 1522);
+    its forward tipping limit with the arms raised is 34.7 deg (tests/rigid.rs), about a
+    pile's repose. Each site must pitch it past the guard's angle, so the guard is what
+    is tried here.
+    """
+    env = gym.make("SoilDozeLevel-v0", **{"vehicle.dynamics": "rigid"})
+    obs, info = env.reset(seed=seed)
+    planner = soildoze.LevelPlanner()
+    pitch = soildoze.SITE_PROPRIO_NAMES.index("chassis_pitch_rad")
+    nose_down, steps = 0.0, 0
+    while True:
+        obs, r, term, trunc, info = env.step(planner(obs))
+        nose_down, steps = min(nose_down, float(obs["proprio"][pitch])), steps + 1
+        if term or trunc:
+            break
+    assert nose_down < -planner.nose_down_rad, f"never pitched past the guard ({nose_down:.2f})"
+    assert not info["tipped"], f"rolled over at step {steps}"
+    assert not info["out_of_bounds"]
