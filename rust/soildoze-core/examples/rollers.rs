@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use soildoze_core::config::{CtlConfig, Scene};
 use soildoze_core::soil::state::GRAVITY;
-use soildoze_core::vehicle::tractive::level_scene;
+use soildoze_core::vehicle::tractive::{level_scene, sliding_angle};
 use soildoze_core::vehicle::{CtlCommand, RigidCtl};
 use soildoze_core::world::SoilWorld;
 
@@ -45,20 +45,6 @@ fn tilt(
         }
     }
     None
-}
-
-/// The Mohr-Coulomb sliding angle of a weight on a contact of `area`, rad.
-fn sliding_angle(area: f64, c: f64, tan_phi: f64, weight: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2);
-    for _ in 0..60 {
-        let a = 0.5 * (lo + hi);
-        if weight * a.sin() < area * c + weight * a.cos() * tan_phi {
-            lo = a;
-        } else {
-            hi = a;
-        }
-    }
-    lo
 }
 
 /// (slid at, Mohr-Coulomb limit) on sand, rad.

@@ -8,7 +8,7 @@ use soildoze_core::env::task::GradingTask;
 use soildoze_core::info::{Info, InfoValue};
 use soildoze_core::soil::state::GRAVITY;
 use soildoze_core::vehicle::ctl::{drive_force, janosi_hanamoto};
-use soildoze_core::vehicle::tractive::level_scene;
+use soildoze_core::vehicle::tractive::{level_scene, sliding_angle};
 use soildoze_core::vehicle::{CtlCommand, RigidCtl};
 use soildoze_core::world::SoilWorld;
 
@@ -109,20 +109,6 @@ fn parked_on_a_60_degree_cross_slope_it_tips_or_slides_away_within_5_s() {
         }
     }
     assert!(gone, "still there after 5 s: {:?}", m.state);
-}
-
-/// The sliding angle on a tilt table: Mohr-Coulomb `A c + W cos(a) tan(phi) = W sin(a)`.
-fn sliding_angle(area: f64, c: f64, tan_phi: f64, weight: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2);
-    for _ in 0..60 {
-        let a = 0.5 * (lo + hi);
-        if weight * a.sin() < area * c + weight * a.cos() * tan_phi {
-            lo = a;
-        } else {
-            hi = a;
-        }
-    }
-    lo
 }
 
 #[test]

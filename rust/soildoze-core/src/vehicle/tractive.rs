@@ -1,7 +1,8 @@
 //! Tractive performance of the compact track loader, as a field test measures it: drawbar
 //! pull against slip on level ground of one soil, and the cutting depth at which the
 //! blade stalls the machine. `cargo run --release -p soildoze-core --example tractive`
-//! prints both as tables.
+//! prints both as tables. And the slope at which its contact's Mohr-Coulomb strength lets
+//! go, the static limit a tilt table is checked against.
 
 use crate::config::Scene;
 use crate::error::SimResult;
@@ -159,4 +160,40 @@ pub fn stall_depth(
         }
     }
     Ok(Some(best))
+}
+
+/// The slope (rad) at which a weight `weight` (N) resting on a contact of `area` (m^2)
+/// slides: where its pull down the slope `W sin(a)` meets the contact's Mohr-Coulomb
+/// strength `A c + W cos(a) tan(phi)` (`cohesion` in Pa). Found by bisection over
+/// [0, pi/2] to the last bit; pi/2 when the contact holds even a vertical face.
+pub fn sliding_angle(area: f64, cohesion: f64, tan_phi: f64, weight: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2);
+    for _ in 0..60 {
+        let a = 0.5 * (lo + hi);
+        if weight * a.sin() < area * cohesion + weight * a.cos() * tan_phi {
+            lo = a;
+        } else {
+            hi = a;
+        }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sliding_angle;
+
+    #[test]
+    fn a_cohesionless_contact_slides_at_its_friction_angle_and_cohesion_holds_it_steeper() {
+        // Without cohesion the weight cancels: tan(a) = tan(phi) (the textbook block).
+        let phi = 36f64.to_radians();
+        assert!((sliding_angle(1.0, 0.0, phi.tan(), 40_000.0) - phi).abs() < 1e-12);
+        // With it, the balance holds at the angle found, and the angle is steeper.
+        let (area, c, w) = (0.96, 30_000.0, 40_000.0);
+        let a = sliding_angle(area, c, phi.tan(), w);
+        assert!(a > phi);
+        assert!((w * a.sin() - (area * c + w * a.cos() * phi.tan())).abs() < 1e-6);
+        // A contact that holds a vertical face gives the vertical.
+        assert_eq!(sliding_angle(1.0, 1e9, phi.tan(), w), std::f64::consts::FRAC_PI_2);
+    }
 }
