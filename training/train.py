@@ -1,6 +1,8 @@
 """Train PPO (default) or SAC on a SoilDoze env with the native vector env.
 
 ``python training/train.py --env SoilDoze-v0 --algo ppo --timesteps 200000 --seed 0``
+(``--env-kwarg vehicle.dynamics=rigid``, repeatable: a ``gym.make`` keyword over the
+YAML's ``env_kwargs``)
 
 Hyperparameters come from ``training/hyperparams/<algo>.yml``, keyed by env id (a missing
 id is an error), in rl-zoo3's format: ``python -m rl_zoo3.train --algo ppo --env SoilDoze-v0
@@ -30,6 +32,9 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 import soildoze
 from soildoze.sb3 import NativeVecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluate import env_kwarg  # noqa: E402 (the training scripts' one KEY=VALUE parser)
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 HERE = Path(__file__).resolve().parent
@@ -162,9 +167,7 @@ def main(argv: list[str] | None = None) -> Path:
         choices=sorted([*soildoze.ENV_IDS, *soildoze.LEVEL_ENV_IDS]),
     )
     p.add_argument("--algo", default="ppo", choices=sorted(ALGOS))
-    p.add_argument(
-        "--timesteps", type=int, default=None, help="override the YAML's n_timesteps"
-    )
+    p.add_argument("--timesteps", type=int, default=None, help="override the YAML's n_timesteps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="override the YAML's n_envs")
     p.add_argument("--device", default="cpu")
@@ -172,6 +175,15 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--env-kwarg",
+        type=env_kwarg,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a gym.make keyword over the YAML's env_kwargs (a scene override: "
+        "vehicle.dynamics=rigid); repeatable",
+    )
     args = p.parse_args(argv)
     params = load_hyperparams(args.algo, args.env)
     timesteps = args.timesteps or params.pop("n_timesteps")
@@ -179,7 +191,7 @@ def main(argv: list[str] | None = None) -> Path:
     n_envs = args.n_envs or int(params.pop("n_envs", 1))
     params.pop("n_envs", None)
     policy = params.pop("policy", "MlpPolicy")
-    env_kwargs = dict(params.pop("env_kwargs", None) or {})
+    env_kwargs = {**dict(params.pop("env_kwargs", None) or {}), **dict(args.env_kwarg)}
     normalize = params.pop("normalize")
     run = next_run_dir(args.log_dir, args.algo, args.env)
     frozen = {

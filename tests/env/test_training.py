@@ -193,3 +193,27 @@ def test_evaluate_reports_where_the_edge_rides() -> None:
     assert row["edge_off_m"] == pytest.approx(np.mean(np.abs(heights)), abs=1e-6)
     # The scripted law holds the edge near the grade (6 mm above it over 50 terrains).
     assert 0.0 < row["edge_above_m"] <= row["edge_off_m"] < 0.02
+
+
+def test_train_takes_scene_overrides_from_the_command_line(tmp_path: Path) -> None:
+    """``--env-kwarg`` reaches the envs and the frozen config (e.g. the rigid machine)."""
+
+    def train(*extra: str) -> subprocess.CompletedProcess[str]:
+        args = ["--timesteps", "256", "--n-envs", "2", "--eval-freq", "100000"]
+        return subprocess.run(
+            [sys.executable, str(TRAINING / "train.py"), *args, "--log-dir", str(tmp_path)]
+            + ["--no-progress", *extra],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+        )
+
+    done = train("--env-kwarg", "vehicle.dynamics=rigid")
+    assert done.returncode == 0, done.stderr
+    config = yaml.safe_load((tmp_path / "ppo_SoilDoze-v0_1" / "config.yml").read_text())
+    assert config["env_kwargs"] == {"vehicle.dynamics": "rigid"}
+    # The value reaches the scene: a machine there is none of is refused, naming the key.
+    bad = train("--env-kwarg", "vehicle.dynamics=wheels")
+    assert bad.returncode != 0 and "vehicle.dynamics" in bad.stderr
+    malformed = train("--env-kwarg", "novalue")
+    assert malformed.returncode != 0 and "expected KEY=VALUE" in malformed.stderr
