@@ -18,7 +18,7 @@ import soildoze  # noqa: F401 (registers the ids)
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from evaluate import evaluate, load_policy  # noqa: E402
+from evaluate import env_kwarg, evaluate, load_policy  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -29,7 +29,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=5, help="baseline episodes")
     p.add_argument("--seed", type=int, default=10_000, help="first baseline terrain seed")
     p.add_argument("--out", type=Path, default=Path("learning_curve.png"))
+    p.add_argument(
+        "--env-kwarg",
+        type=env_kwarg,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a gym.make keyword for the baselines' env, as the runs were trained with "
+        "(vehicle.dynamics=rigid); repeatable",
+    )
     args = p.parse_args(argv)
+    kwargs = dict(args.env_kwarg)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     # Runs grouped by algorithm, the run folder's prefix (train.py's `<algo>_<env>_<n>`).
     groups: dict[str, list[Path]] = {}
@@ -52,10 +62,11 @@ def main(argv: list[str] | None = None) -> None:
             lw=2,
             label=f"{algo}, mean of {len(curves)} seeds",
         )
-    env = gym.make(args.env)  # the baselines' policies are of its spaces
+    env = gym.make(args.env, **kwargs)  # the baselines' policies are of its spaces
     for name, color in (("scripted", "tab:green"), ("random", "tab:red")):
         policy = load_policy(name, env, 0)
-        ret = np.mean([r["return"] for r in evaluate(policy, args.env, args.episodes, args.seed)])
+        rows = evaluate(policy, args.env, args.episodes, args.seed, env_kwargs=kwargs)
+        ret = np.mean([r["return"] for r in rows])
         ax.axhline(ret, color=color, ls="--", label=f"{name} ({ret:.2f})")
         if name == "scripted":
             # The bar the learned policy is held to (README, "Training").
@@ -63,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{name}: mean return {ret:.3f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("mean evaluation return")
-    ax.set_title(args.env)
+    ax.set_title(" ".join([args.env, *(f"{k}={v}" for k, v in kwargs.items())]))
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(args.out, dpi=120)
