@@ -18,7 +18,7 @@ import soildoze  # noqa: F401 (registers the ids)
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from evaluate import env_kwarg, evaluate, load_policy  # noqa: E402
+from evaluate import add_env_kwarg_option, evaluate, load_policy  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -29,15 +29,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=5, help="baseline episodes")
     p.add_argument("--seed", type=int, default=10_000, help="first baseline terrain seed")
     p.add_argument("--out", type=Path, default=Path("learning_curve.png"))
-    p.add_argument(
-        "--env-kwarg",
-        type=env_kwarg,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a gym.make keyword for the baselines' env, as the runs were trained with "
-        "(vehicle.dynamics=rigid); repeatable",
-    )
+    add_env_kwarg_option(p, "for the baselines' env, as the runs were trained with")
     args = p.parse_args(argv)
     kwargs = dict(args.env_kwarg)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))

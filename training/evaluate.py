@@ -114,6 +114,23 @@ def observation_normalizer(model_path: Path) -> Policy:
     return normalizer.normalize_obs
 
 
+def add_env_kwarg_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """Adds the training scripts' ``--env-kwarg KEY=VALUE`` (repeatable) to ``parser``.
+
+    Each gives a ``gym.make`` keyword (a scene override such as ``vehicle.dynamics=rigid``);
+    ``what`` says what it applies to, for the help text. The values collect as a list of
+    ``(key, value)`` pairs in ``args.env_kwarg``.
+    """
+    parser.add_argument(
+        "--env-kwarg",
+        type=env_kwarg,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"a gym.make keyword {what} (a scene override: vehicle.dynamics=rigid); repeatable",
+    )
+
+
 def env_kwarg(text: str) -> tuple[str, Any]:
     """``KEY=VALUE`` as a keyword argument: VALUE a Python literal, else the string."""
     key, sep, value = text.partition("=")
@@ -217,14 +234,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=5)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--gif", type=Path, default=None, help="write an animation of episode 1")
-    p.add_argument(
-        "--env-kwarg",
-        type=env_kwarg,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a gym.make keyword (a scene override: vehicle.dynamics=rigid, soil=clay); repeatable",
-    )
+    add_env_kwarg_option(p, "for the episodes' env (soil=clay too)")
     args = p.parse_args(argv)
     kwargs = dict(args.env_kwarg)
     env = gym.make(args.env, **kwargs)

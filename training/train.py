@@ -34,7 +34,7 @@ import soildoze
 from soildoze.sb3 import NativeVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from evaluate import env_kwarg  # noqa: E402 (the training scripts' one KEY=VALUE parser)
+from evaluate import add_env_kwarg_option  # noqa: E402 (the scripts' one --env-kwarg)
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 HERE = Path(__file__).resolve().parent
@@ -175,15 +175,7 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--env-kwarg",
-        type=env_kwarg,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a gym.make keyword over the YAML's env_kwargs (a scene override: "
-        "vehicle.dynamics=rigid); repeatable",
-    )
+    add_env_kwarg_option(p, "over the YAML's env_kwargs")
     args = p.parse_args(argv)
     params = load_hyperparams(args.algo, args.env)
     timesteps = args.timesteps or params.pop("n_timesteps")
