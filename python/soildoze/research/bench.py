@@ -61,9 +61,8 @@ def vector_rates(
 
     The vector envs run in turns, ``rounds`` windows of ``seconds / rounds`` each, every
     env going on with its own episodes, and each rate is the env's best window: on a
-    shared machine whose speed drifts between runs and within one, the ratio of two rates
-    measured one after the other moved by 30 % (``README``), and windows taken in turns see
-    the same machine.
+    shared machine whose speed drifts between runs and within one, two rates measured one
+    after the other see different machines, and windows taken in turns see the same one.
     """
     rng = np.random.default_rng(0)
     venvs = []
